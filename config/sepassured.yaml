@@ -114,6 +114,19 @@ planner:
   # Also try every split of the intruders (left/right, above/below) beyond the
   # paper's nine heuristics: more candidates, more solve time. true or false.
   extended: false
+  # 3-D candidates, each intruder passed on its own axis (over or under one, around
+  # another) with both x and z free:
+  #   fallback  only when no single-axis path is safe (the paper's plans unchanged)
+  #   always    also when one is: they compete on length
+  #   off       never
+  three_d: fallback
+  # Wider volumes to plan against first, as factors of the minima (e.g. [1.2]); the
+  # minima themselves only when none of them has a safe path. Each in (1, 3].
+  margins: []
+  # When no path at the mission's speed is safe, try every candidate again at these
+  # multiples of it (an earlier or later arrival; each leg's speed is commanded). Keep
+  # them inside the airframe's airspeed range. Each 0.2..5; [] for the mission's speed.
+  speed_factors: [0.8, 1.2]
 
 guardian:
   # Seconds between replans (ADS-B reports come at ~1 Hz; the paper used 10 s).

@@ -83,6 +83,9 @@ RESTORE_HOLD_S = 5.0
 MIN_PLAN_LENGTH_FACTOR = 2.0
 """A leg shorter than 2 R_h to its rejoin point leaves no room to manoeuvre: plan to the
 waypoint after it instead."""
+MIN_FINAL_LEG_M = 300.0
+"""...unless it is the last waypoint: then plan to it from as close as 300 m (a few
+seconds of flight, room for a climb of a few hundred feet), rather than not at all."""
 MIN_AIRSPEED_RATIO, MAX_AIRSPEED_RATIO = 0.7, 1.2
 """How far the airspeed an autopilot holds may be from the one commanded and still be
 believed (beyond it: a bad airspeed sensor, not an airframe that cannot keep up)."""
@@ -227,12 +230,7 @@ class Guardian:
         if isinstance(ready, Decision):
             return ready
         n = ready
-        assert self.on_autopilot is not None
-        flown = route_ahead(
-            n.here, self.on_autopilot, n.current_index, n.home_alt_m, self.airframe, self.flavour
-        )
-        flown_nodes = self._nodes(n, flown, fresh=self._flown_fresh(n))
-        check = separation.check(flown_nodes, n.intruders, self.separation, min_ratio=False)
+        flown, flown_nodes, check = self._flown(n)
         threats = tuple(
             Threat(intruder=x.intruder, start_s=x.start_s, end_s=x.end_s) for x in check.losses
         )
@@ -270,6 +268,28 @@ class Guardian:
         )
         decision = self._replan(n, flown, flown_nodes, stats)
         return finish(replace(decision, alerts=(alert, *decision.alerts)))
+
+    def conflicts(
+        self,
+        now_s: float,
+        ownship: OwnshipState | None,
+        traffic: Traffic,
+        current_index: int | None,
+        *,
+        wind_en_mps: tuple[float, float] = (0.0, 0.0),
+        airspeed_ratio: float = 1.0,
+        within_s: float = math.inf,
+    ) -> frozenset[str]:
+        """The intruders predicted to lose separation with the route being flown, starting
+        within ``within_s`` from now: the check that opens :meth:`tick`, alone (no
+        planning, no state change, about a millisecond), so a caller can tick at once when
+        one appears that the last tick's ``threats`` did not hold, instead of waiting for
+        the replan period."""
+        ready = self._now(now_s, ownship, traffic, current_index, True, wind_en_mps, airspeed_ratio)
+        if isinstance(ready, Decision):
+            return frozenset()
+        _, _, check = self._flown(ready)
+        return frozenset(x.intruder for x in check.losses if x.start_s - now_s <= within_s)
 
     def shutdown(
         self,
@@ -333,6 +353,18 @@ class Guardian:
             intruders=traffic.intruders(frame, now_s, ownship, time_s=now_s),
             advisory=not act or self.config.advisory,
         )
+
+    def _flown(
+        self, n: _Now
+    ) -> tuple[list[RoutePoint], tuple[Node, ...], separation.SeparationReport]:
+        """The route being flown, as the autopilot flies it, and its check at 1x the minima."""
+        assert self.on_autopilot is not None
+        flown = route_ahead(
+            n.here, self.on_autopilot, n.current_index, n.home_alt_m, self.airframe, self.flavour
+        )
+        flown_nodes = self._nodes(n, flown, fresh=self._flown_fresh(n))
+        check = separation.check(flown_nodes, n.intruders, self.separation, min_ratio=False)
+        return flown, flown_nodes, check
 
     def _nodes(
         self, n: _Now, route: Sequence[RoutePoint], *, fresh: bool = True
@@ -452,15 +484,15 @@ class Guardian:
         leg = self._leg(n, flown)
         if leg is None:
             return self._infeasible(n, flown_nodes, stats, "no operator waypoint ahead to rejoin")
-        result = plan(leg.request)
         bare = _bare(leg.request, self.separation)
+        # the buffers are a margin, not a requirement: a path clear of the bare minima
+        # beats keeping a mission that is predicted to lose separation (the planner tries
+        # the bare minima after the buffered ones at each of its stages)
+        looser = leg.request.settings.sigma_k > 0 or PLAN_MARGIN > 1
+        result = plan(leg.request, relaxed=bare if looser else None, relaxed_label="bare")
         note = None
-        if not result.ok and (leg.request.settings.sigma_k > 0 or PLAN_MARGIN > 1):
-            # the buffers are a margin, not a requirement: a path clear of the bare
-            # minima beats keeping a mission that is predicted to lose separation
-            unbuffered = plan(bare)
-            if unbuffered.ok:
-                note, result = "buffers dropped: infeasible with them", unbuffered
+        if result.chosen is not None and "~bare" in result.chosen:
+            note = "buffers dropped: infeasible with them"
         stats = replace(
             stats,
             chosen=result.chosen,
@@ -645,7 +677,9 @@ def _plan_speed_mps(
 def _far_enough(
     operator: Mission, start: Geodetic, index: int, home_alt_m: float, min_m: float
 ) -> int | None:
-    """The first positional operator item from ``index`` on at least ``min_m`` away."""
+    """The first positional operator item from ``index`` on at least ``min_m`` away, or
+    else the last one if it is at least ``MIN_FINAL_LEG_M`` away."""
+    last: int | None = None
     for k in range(index, len(operator.items)):
         item = operator.items[k]
         if not item.has_position:
@@ -655,7 +689,8 @@ def _far_enough(
         )
         if frame.length_m >= min_m:
             return k
-    return None
+        last = k if frame.length_m >= MIN_FINAL_LEG_M else None
+    return last  # the final waypoint, however close: there is nothing after it
 
 
 def _check(

@@ -88,14 +88,22 @@ def _add_plan(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also try the extended candidate family (every split)",
     )
+    p.add_argument(
+        "--three-d",
+        choices=("off", "fallback", "always"),
+        help="3-D candidates (each intruder on its own axis): only when no 1-D path is safe "
+        "(fallback, the default), competing with the 1-D ones (always), or never (off)",
+    )
 
 
 def _run_plan(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.extended:
-        from dataclasses import replace
+    from dataclasses import replace
 
+    if args.extended:
         scenario = replace(scenario, settings=replace(scenario.settings, extended=True))
+    if args.three_d:
+        scenario = replace(scenario, settings=replace(scenario.settings, three_d=args.three_d))
     request = scenario.to_request()
     result = plan(request)
     doc = plan_json(scenario, result)
@@ -222,6 +230,7 @@ def _run_bench(args: argparse.Namespace) -> int:
         _scaling(args)
     if args.extended_trials > 0:
         _extended(args)
+        _three_d(args)
     return cli.EXIT_OK
 
 
@@ -290,6 +299,35 @@ def _extended(args: argparse.Namespace) -> None:
         f"  median plan ms: nine {statistics.median(t_nine):.1f}, "
         f"extended {statistics.median(t_ext):.1f}"
     )
+
+
+def _three_d(args: argparse.Namespace) -> None:
+    """What the 3-D candidates add on the same kind of random encounters."""
+    from dataclasses import replace
+
+    from sepassured.planner import core
+
+    rng = np.random.default_rng(args.seed)
+    rescued = nine_failed = 0
+    solve_ms: list[float] = []
+    for _ in range(args.extended_trials):
+        req = random_request(rng, int(rng.integers(1, 21)))
+        one_d = replace(req.settings, three_d="off", speed_factors=())
+        if plan(replace(req, settings=one_d)).ok:
+            continue
+        nine_failed += 1
+        rescued += plan(replace(req, settings=replace(one_d, three_d="fallback"))).ok
+        shared = core.setup(req)
+        solved = core.solve_3d(req, shared, shared.assignments(req))
+        solve_ms += [sol.solve_ms for _, sol, _ in solved if sol.solve_ms > 0]
+    print()
+    print(f"3-D candidates on the same {args.extended_trials} encounters (nominal speed):")
+    print(f"  no 1-D path safe: {nine_failed}; solved by a 3-D candidate: {rescued}")
+    if solve_ms:
+        print(
+            f"  one 3-D QP: median {statistics.median(solve_ms):.2f} ms, "
+            f"max {max(solve_ms):.2f} ms ({len(solve_ms)} solves)"
+        )
 
 
 cli.register("plan", _add_plan, _run_plan)
