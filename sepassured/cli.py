@@ -51,7 +51,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "montecarlo": (
         "sepassured.commands.montecarlo",
-        "randomised closed-loop encounters: sepassured vs no avoidance vs a reactive baseline",
+        "closed-loop encounters (random or MIT LL encounter models): sepassured, no "
+        "avoidance, a reactive baseline and the clairvoyant bound, with risk ratios",
     ),
     "inject": (
         "sepassured.commands.inject",
