@@ -70,6 +70,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "sepassured.commands.config",
         "check a daemon config file (exit 0 ok, 2 bad) without starting anything",
     ),
+    "sitl-eval": (
+        "sepassured.commands.sitleval",
+        "one encounter against a real ArduPlane / PX4 SITL, unattended; report and figure",
+    ),
 }
 """Sub-command -> (the module that registers it, its one-line help)."""
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 from sepassured.errors import InputError, LinkError, MissionError, ScenarioError
 from sepassured.geo import Geodetic, PathFrame
+from sepassured.leg import wait_for_leg
 from sepassured.mavlink.link import Link
 from sepassured.mavlink.modes import FLAVOUR_OF_AUTOPILOT
 from sepassured.mavlink.url import parse_url
@@ -316,6 +317,7 @@ class Injector:
         system_id: int = DEFAULT_SYSTEM_ID,
         component_id: int = MAV_COMP_ID_ADSB,
         ownship_timeout_s: float = OWNSHIP_TIMEOUT_S,
+        wait_leg: bool = False,
         record: bool = False,
         on_progress: Callable[[InjectStats], None] | None = None,
         progress_period_s: float = 1.0,
@@ -359,6 +361,7 @@ class Injector:
         self.system_id = system_id
         self.component_id = component_id
         self.ownship_timeout_s = ownship_timeout_s
+        self.wait_leg = wait_leg
         self.record = record
         self.on_progress = on_progress
         self.progress_period_s = progress_period_s
@@ -397,6 +400,8 @@ class Injector:
             if self.origin_from_ownship:
                 own = self.ownship_link or self.link
                 await self._open(own)
+                if self.wait_leg:
+                    await wait_for_leg(own, self.ownship_timeout_s)
                 fix = await wait_for_ownship(
                     own,
                     self.ownship_timeout_s,

@@ -1,8 +1,8 @@
 """``sepassured inject``: a scenario's intruders as ADSB_VEHICLE reports on a MAVLink link.
 
 ``inject SCENARIO --to URL [--rate HZ] [--seed N] [--perfect] [--duration S]
-[--time-scale X] [--origin-from-ownship [--from URL] [--mission-from MAVSDK_URL]]
-[--ownship-timeout S] [--not-simulated] [--system-id N]``
+[--time-scale X] [--origin-from-ownship [--from URL] [--mission-from MAVSDK_URL]
+[--wait-leg]] [--ownship-timeout S] [--not-simulated] [--system-id N]``
 
 Sends one ADSB_VEHICLE per intruder every ``1 / rate`` scenario seconds (``--rate``,
 else the scenario's ``adsb.rate``, else 1 Hz), corrupted by the ADS-B error model of
@@ -24,6 +24,9 @@ Placement on the Earth
   ownship's course over ground (its heading when it flies slower than
   ``MIN_COURSE_SPEED_MPS``). It waits up to ``--ownship-timeout`` for the ownship; a
   mission that cannot be read falls back to the course over ground, with a warning.
+  With ``--wait-leg`` it first waits until the aircraft flies a leg of its mission
+  (armed in its mission mode, past the take-off, level: :mod:`sepassured.leg`), so a
+  script started with the autopilot does not place the encounter at the runway.
 
 URLs are :func:`sepassured.mavlink.url.parse_url`'s: ``udpout:HOST:PORT`` sends to
 a daemon, a simulated autopilot or SITL listening there (the usual choice);
@@ -111,6 +114,12 @@ def _add_inject(p: argparse.ArgumentParser) -> None:
         "(e.g. udpout://127.0.0.1:14550) and point y along the leg being flown",
     )
     p.add_argument(
+        "--wait-leg",
+        action="store_true",
+        help="with --origin-from-ownship: first wait until the aircraft flies a leg of its "
+        "mission (armed, mission mode, past the take-off, level)",
+    )
+    p.add_argument(
         "--ownship-timeout",
         type=float,
         default=OWNSHIP_TIMEOUT_S,
@@ -171,6 +180,7 @@ def _run_inject(args: argparse.Namespace) -> int:
         simulated=not args.not_simulated,
         system_id=args.system_id,
         ownship_timeout_s=args.ownship_timeout,
+        wait_leg=args.wait_leg,
         on_progress=progress,
         progress_period_s=0.5 if tty else 0.0,
     )
