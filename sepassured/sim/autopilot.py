@@ -46,7 +46,8 @@ Python API
 ``ap.mission`` (wire items as stored), ``ap.mission_id`` (PX4's opaque id),
 ``ap.uploads`` (every accepted upload), ``ap.trajectory`` (true states every
 ``record_period_s``), ``ap.params`` (the parameter table), ``ap.counters``;
-``ap.refuse_uploads = True``; local controls ``arm()``, ``set_mode()``,
+``ap.refuse_uploads = True``, ``ap.busy = True`` (every transfer answered as during
+another partner's upload); local controls ``arm()``, ``set_mode()``,
 ``set_current()``, ``load_mission()``; ``await ap.reboot(...)``: the link goes silent
 for ``downtime_s`` and the autopilot comes back with its stored mission, ``time_boot_ms``
 from 0, disarmed on the ground (or as told).
@@ -118,6 +119,23 @@ timeout runs on the wall clock."""
 BOOT_BANNER: dict[Flavour, str] = {"ardupilot": "ArduPlane V4.7.0-dev", "px4": "PX4 main"}
 """What each says first after a boot (the version STATUSTEXT)."""
 
+COUNTERS = (
+    "rx_datagrams",
+    "rx_messages",
+    "rx_bad",
+    "tx_messages",
+    "tx_errors",
+    "forwarded",
+    "adsb_in",
+    "adsb_out",
+    "uploads_accepted",
+    "uploads_refused",
+    "downloads",
+    "commands",
+    "reboots",
+)
+"""What ``SimAutopilot.counters`` counts."""
+
 
 def wall_clock_s() -> float:
     """The wall clock the CLI prints with (kept apart so the core never reads a clock)."""
@@ -143,24 +161,7 @@ class SimAutopilot:
         self._listen, self._out = tuple(listen), tuple(out)
         if not self._listen and not self._out:
             raise ValueError("sim-autopilot: expected at least one listen or out endpoint")
-        self.counters: dict[str, int] = dict.fromkeys(
-            (
-                "rx_datagrams",
-                "rx_messages",
-                "rx_bad",
-                "tx_messages",
-                "tx_errors",
-                "forwarded",
-                "adsb_in",
-                "adsb_out",
-                "uploads_accepted",
-                "uploads_refused",
-                "downloads",
-                "commands",
-                "reboots",
-            ),
-            0,
-        )
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self._codec = MavCodec(cfg.system_id, cfg.component_id)
         self._endpoints = Endpoints(
             cfg.system_id,
@@ -419,6 +420,16 @@ class SimAutopilot:
     @refuse_uploads.setter
     def refuse_uploads(self, value: bool) -> None:
         self._store.refuse = bool(value)
+
+    @property
+    def busy(self) -> bool:
+        """Answer every mission transfer as while another partner's upload is in
+        progress: ArduPilot DENIED (downloads too), PX4 ERROR (a test hook)."""
+        return self._store.busy
+
+    @busy.setter
+    def busy(self, value: bool) -> None:
+        self._store.busy = bool(value)
 
     @property
     def drop_mission_counts(self) -> int:

@@ -400,7 +400,9 @@ def run(scenario: Scenario, options: SimOptions | None = None) -> SimResult:
                     uploads += 1
                     decisions.append(f"{t:.0f}s {note}")
             else:
-                decision = guardian.tick(t, ownship(), table.picture(t), current, wind_en_mps=wind_en)
+                decision = guardian.tick(
+                    t, ownship(), table.picture(t), current, wind_en_mps=wind_en
+                )
                 known = frozenset(th.intruder for th in decision.threats)
                 if decision.plan is not None:
                     replans += 1
