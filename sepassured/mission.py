@@ -228,8 +228,10 @@ def from_mavsdk_item(raw: Any, *, source: str = "autopilot mission") -> MissionI
 
 _TRANSIENT = frozenset(
     {"UNKNOWN", "ERROR", "BUSY", "TIMEOUT", "PROTOCOL_ERROR", "TRANSFER_CANCELLED", "NO_SYSTEM"}
-)
-"""MissionRawResult names worth another attempt; the rest are the autopilot's 'no'."""
+) | {"INVALID_SEQUENCE"}
+"""MissionRawResult names worth another attempt; the rest are the autopilot's 'no'.
+INVALID_SEQUENCE is a lost race (ArduPilot re-requests an item after 1 s, MAVSDK answers
+each request, ArduPilot answers the unasked second copy so and goes on receiving)."""
 
 
 class _Transient(Exception):

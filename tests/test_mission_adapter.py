@@ -370,6 +370,36 @@ def test_lost_uploads_time_out_are_retried_and_reported() -> None:
     _run(main)
 
 
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_an_item_sent_twice_after_a_stalled_link_is_not_a_refusal(flavour: str) -> None:
+    # ArduPlane SITL on a loaded machine: the link from the daemon stalled for more than
+    # ArduPilot's 1 s request resend, so item k arrived late, after ArduPilot had asked
+    # for it again; MAVSDK answered that request too, and ArduPilot answered the second
+    # copy (one it had not asked for) with MAV_MISSION_INVALID_SEQUENCE, which ended
+    # MAVSDK's transfer. ArduPilot itself goes on receiving (and writing in place): it is
+    # a lost race, not the autopilot's no, and the upload is tried again at once.
+    async def main() -> None:
+        async with (
+            SimAutopilot(_config(flavour)) as ap,
+            MavsdkMissionAdapter(ap.mavsdk_url(), settings=_settings()) as adapter,
+        ):
+            new = _avoidance_mission(flavour)
+            ap.store.stall_items = 1
+            report = await adapter.upload(new, current_index=1)
+            assert ap.store.stall_items == 0 and ap.store.resends >= 1
+            # ArduPilot refused the late copy, so the transfer was made again; PX4 drops
+            # an item it did not ask for and carried on.
+            assert report.attempts == (2 if flavour == "ardupilot" else 1)
+            expected = new.to_wire(flavour, 1)  # type: ignore[arg-type]
+            body = slice(1, None) if flavour == "ardupilot" else slice(None)
+            assert [(i.command, i.lat_deg, i.alt_m) for i in ap.mission[body]] == [
+                (i.command, i.lat_deg, i.alt_m) for i in expected[body]
+            ]
+            assert (await adapter.download()).items == new.items
+
+    _run(main)
+
+
 @pytest.mark.parametrize("ports", ["one port", "two ports"])
 def test_mavsdk_and_a_pymavlink_link_share_the_autopilot(ports: str) -> None:
     async def main() -> None:

@@ -432,6 +432,11 @@ class SimAutopilot:
         self._store.busy = bool(value)
 
     @property
+    def store(self) -> MissionStore:
+        """The mission store, for its test hooks (``stall_items``)."""
+        return self._store
+
+    @property
     def drop_mission_counts(self) -> int:
         """Test hook: swallow this many MISSION_COUNTs silently (a lossy link)."""
         return self._handlers.drop_mission_counts

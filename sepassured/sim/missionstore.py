@@ -29,7 +29,8 @@ Both resend the outstanding MISSION_REQUEST_INT after ``RESEND_S`` of silence, a
 second MISSION_COUNT from another partner during a transfer with an error (ArduPilot
 DENIED, PX4 ERROR), and refuse more items than ``capacity`` (NO_SPACE) before touching
 anything. ``refuse`` answers every MISSION_COUNT with DENIED, ``busy`` every transfer
-as while another partner's upload is in progress (test hooks).
+as while another partner's upload is in progress, ``stall_items`` stalls the inbound
+link for ``STALL_S`` at an item (test hooks).
 
 Download (MISSION_REQUEST_LIST → MISSION_COUNT, MISSION_REQUEST_INT → MISSION_ITEM_INT)
 is answered from the stored mission; ArduPilot reports its live ``home`` at seq 0.
@@ -57,6 +58,10 @@ RESEND_S: dict[Flavour, float] = {"ardupilot": 1.0, "px4": 0.25}
 UPLOAD_TIMEOUT_S: dict[Flavour, float] = {"ardupilot": 8.0, "px4": 5.0}
 """Silence after which an upload is given up (ArduPilot ``upload_timeout_ms``, PX4
 ``MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT``)."""
+STALL_S = 1.2
+"""Test hook ``stall_items``: how long the link from the partner stalls, longer than
+ArduPilot's 1 s request resend, as on the loaded companion computer where ArduPlane SITL
+refused an upload with MAV_MISSION_INVALID_SEQUENCE."""
 
 MISSION_TYPE_MISSION = mav.MAV_MISSION_TYPE_MISSION
 
@@ -210,6 +215,14 @@ class MissionStore:
         """Test hook: answer every partner as while another partner's upload is in
         progress (a ground station holding the mission protocol): MISSION_COUNT gets
         ArduPilot's DENIED / PX4's ERROR, and so does a download on ArduPilot."""
+        self.stall_items = 0
+        """Test hook: this many times, the link from the partner stalls for ``STALL_S``
+        at an upload's item (past the first): that item and every one after it arrive
+        together, in order, when it ends. The autopilot resends its request meanwhile and
+        the partner answers it again, so the item comes twice and the second copy is one
+        the autopilot did not ask for (ArduPilot: MAV_MISSION_INVALID_SEQUENCE)."""
+        self._stalled: list[tuple[Partner, MissionItem | None, int, bool]] = []
+        self._stall_end_s: float | None = None
         self.resends = 0
         """MISSION_REQUEST_INTs sent again after a silence."""
         self._items: tuple[MissionItem, ...] = ()
@@ -343,6 +356,13 @@ class MissionStore:
         """MISSION_ITEM_INT (or MISSION_ITEM) ``seq``; ``item`` None: an item that could
         not be read (refused as MAV_MISSION_INVALID)."""
         rx = self._rx
+        stalls = self._stall_end_s is None and self.stall_items > 0 and rx is not None
+        if stalls and rx is not None and partner == rx.partner and seq == rx.next_seq >= 1:
+            self.stall_items -= 1
+            self._stall_end_s = now_s + STALL_S
+        if self._stall_end_s is not None:
+            self._stalled.append((partner, item, seq, as_int))
+            return Step()
         if rx is None:
             if self._done == (partner, seq + 1) and self.flavour == "px4":
                 # the ACK was lost and the last item came again
@@ -490,7 +510,15 @@ class MissionStore:
         return Step(out=(Ack(target=partner, result=result),))
 
     def tick(self, now_s: float) -> Step:
-        """Resend the outstanding request, or give a silent upload up."""
+        """Resend the outstanding request, or give a silent upload up; at the end of a
+        stall, read what it held."""
+        if self._stall_end_s is not None and now_s >= self._stall_end_s:
+            self._stall_end_s = None
+            held, self._stalled = self._stalled, []
+            steps = [self.on_item(p, it, seq, now_s, as_int=i) for p, it, seq, i in held]
+            changes = [st.change for st in steps if st.change is not Change.NONE]
+            out = tuple(o for st in steps for o in st.out)
+            return Step(out=out, change=changes[-1] if changes else Change.NONE)
         rx = self._rx
         if rx is None:
             return Step()
