@@ -11,7 +11,7 @@ Tasks (named): ``link``, ``link-reader``, ``startup`` (waits for the autopilot's
 HEARTBEAT, builds and connects the MAVSDK adapter, reads the airframe's parameters,
 first mission download, READY), ``replan``, ``mission`` (:mod:`sepassured.missionkeeper`),
 ``command`` (fallback and speed-reset COMMAND_LONGs), ``gcs`` (STATUSTEXT,
-:mod:`sepassured.alerts`), ``watchdog``, ``status``, ``shutdown``.
+:mod:`sepassured.alerts`, :mod:`sepassured.groundstation`), ``watchdog``, ``status``, ``shutdown``.
 
 Rules
 -----
@@ -26,7 +26,7 @@ Rules
 * **The autopilot's mission** is followed by the mission keeper; an autopilot restart
   (its boot time going back) or a link recovery is a reason to download it again.
 * **Shutdown**: the operator's mission is put back only when its route is clear
-  (:meth:`Guardian.shutdown`); the restore is retried until ``SHUTDOWN_BUDGET_S``, inside
+  (:mod:`sepassured.shutdown`); the restore is retried until ``SHUTDOWN_BUDGET_S``, inside
   systemd's stop timeout. Otherwise the avoidance stays, and the log and the ground
   station say so.
 * **Clock**: ``now_s`` is ``loop.time()``; tests run the whole daemon on
@@ -49,7 +49,6 @@ import signal
 import time
 from collections import Counter, deque
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -73,6 +72,7 @@ from sepassured.connect import (
 from sepassured.decision import Decision
 from sepassured.errors import MissionError
 from sepassured.flightpath import airspeed_in_force
+from sepassured.groundstation import flush_alerts, send_alerts
 from sepassured.guardian import Guardian
 from sepassured.journal import Journal
 from sepassured.mavlink.modes import loiter_command
@@ -94,8 +94,10 @@ from sepassured.model.events import (
 )
 from sepassured.model.missions import Flavour, Mission
 from sepassured.notify import Notifier
+from sepassured.shutdown import SHUTDOWN_BUDGET_S, leave_on_shutdown
 from sepassured.statefile import StateFile
 from sepassured.status import drop_counters, status_line
+from sepassured.ticklog import TickRecord, log_tick
 from sepassured.traffic import DropReason, TrackTable
 from sepassured.vehicle import Vehicle
 
@@ -117,37 +119,12 @@ MAX_TICK_S = 30.0
 """... or one tick has run this long (a planner that hangs)."""
 TICK_ERROR_LOG_S = 10.0
 """A failing tick is logged with its traceback at most every 10 s (the count always)."""
-SPEED_SETTLE_S = 20.0
-"""An airspeed command takes the aircraft ~10 s to follow (1 m/s^2 for a few m/s, then
-the smoothing): only then does the airspeed held say how well it holds its commands."""
-SHUTDOWN_BUDGET_S = 25.0
-"""Restore-on-shutdown keeps trying this long: systemd's TimeoutStopSec is 30 s."""
 ALERT_REPEAT_S = 10.0
 """The same kind of alert goes to the ground station at most every 10 s."""
-ALERT_LINK_WAIT_S = 0.2
-"""While the telemetry link is not connected, alerts wait; it is looked at this often."""
 
 
 Offload = Callable[..., Awaitable[Any]]
 """``await offload(fn, *args, **kwargs)``: run CPU-bound ``fn`` off the event loop."""
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class TickRecord:
-    """One replan tick, as logged."""
-
-    time_s: float
-    action: str
-    reason: str
-    advisory: bool
-    acted: bool
-    """Whether the daemon carried the decision out (queued its upload / command)."""
-    tracks: int
-    conflicts: int
-    chosen: str | None
-    solve_ms: float | None
-    tick_ms: float
-    current_index: int | None
 
 
 class _Shutdown(Exception):
@@ -203,7 +180,6 @@ class Daemon:
         self._tick_error_logged_s = -math.inf
         self._link_was_connected = False
         self._conflicted = False
-        self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
         self._last_status = ""
         self._tg: asyncio.TaskGroup | None = None
         self._replan_task: asyncio.Task[None] | None = None
@@ -281,7 +257,10 @@ class Daemon:
                     tg.create_task(self._startup(), name="startup")
                     self._worker = tg.create_task(self.keeper.run(), name="mission")
                     tg.create_task(self.command_queue.run(), name="command")
-                    tg.create_task(self._gcs(), name="gcs")
+                    tg.create_task(
+                        send_alerts(self.alerts, self.link, self._alert_wake, self.counters),
+                        name="gcs",
+                    )
                     tg.create_task(self._status_loop(), name="status")
                     tg.create_task(self._shutdown_watch(), name="shutdown")
             except* _Shutdown:
@@ -451,7 +430,13 @@ class Daemon:
                 self._alert(alert.severity, alert.text)
             current = self.keeper.current_index
             wind, _source = self.vehicle.wind.estimate(now)
-            ratio = self._airspeed_ratio(g, current, now)
+            mission = g.on_autopilot
+            commanded = (
+                None
+                if mission is None or current is None
+                else airspeed_in_force(mission, current, g.airframe, g.flavour)
+            )
+            ratio = self.vehicle.airspeed_ratio(commanded, now)
             t0 = time.perf_counter()
             try:
                 async with self.keeper.lock:
@@ -480,22 +465,7 @@ class Daemon:
         self.counters["ticks"] += 1
         acted = self._carry_out(decision, now)
         reason = decision.reason if own.ok else f"{decision.reason} ({own.reason})"
-        self.history.append(_log_tick(decision, now, reason, acted, tick_ms, current, wind))
-
-    def _airspeed_ratio(self, g: Guardian, current: int | None, now: float) -> float:
-        """The airspeed the autopilot holds over the one it is commanded (a SITL plane that
-        cannot reach its trim), once the command has stood ``SPEED_SETTLE_S``; else 1."""
-        mission = g.on_autopilot
-        if mission is None or current is None or not self.vehicle.mission_mode:
-            self._commanded = None
-            return 1.0
-        commanded = airspeed_in_force(mission, current, g.airframe, g.flavour)
-        if self._commanded is None or self._commanded[0] != commanded:
-            self._commanded = (commanded, now)
-        measured = self.vehicle.airspeed_mps(now)
-        if measured is None or now - self._commanded[1] < SPEED_SETTLE_S:
-            return 1.0
-        return measured / commanded
+        self.history.append(log_tick(decision, now, reason, acted, tick_ms, current, wind))
 
     def _carry_out(self, decision: Decision, now: float) -> bool:
         """Alerts, COLLISION messages, and the upload or fallback when acting."""
@@ -536,26 +506,6 @@ class Daemon:
         self.alerts.push(severity, text, asyncio.get_running_loop().time())
         self._alert_wake.set()
 
-    async def _gcs(self) -> None:
-        """STATUSTEXT, as the alert queue lets them out, while the link can carry them
-        (before the autopilot is bound nothing can be sent: they wait in the queue)."""
-        loop = asyncio.get_running_loop()
-        while True:
-            await self._alert_wake.wait()
-            self._alert_wake.clear()
-            while (due := self.alerts.next_due_s()) is not None:
-                await asyncio.sleep(max(0.0, due - loop.time()))
-                if self.link.state is not LinkState.CONNECTED:
-                    await asyncio.sleep(ALERT_LINK_WAIT_S)
-                    continue
-                picked = self.alerts.pop(loop.time())
-                if picked is None:
-                    continue
-                if self.link.send_nowait(StatusText(severity=picked[0], text=picked[1])):
-                    self.counters["statustext_sent"] += 1
-                else:
-                    self.counters["statustext_unsent"] += 1
-
     # ---------------------------------------------------------------- status
 
     def _status_text(self) -> str:
@@ -591,6 +541,17 @@ class Daemon:
 
     # ---------------------------------------------------------------- shutdown
 
+    async def _leave_on_shutdown(self) -> None:
+        await leave_on_shutdown(
+            self.guardian,
+            self.keeper,
+            self.vehicle,
+            self.traffic,
+            self.link,
+            self.command_queue,
+            restore=self.config.service.restore_mission_on_shutdown,
+        )
+
     async def _shutdown_watch(self) -> None:
         """On stop: no more ticks or queued uploads; decide what to leave on the autopilot
         while the telemetry link still carries the alert and the speed reset; then end."""
@@ -603,111 +564,8 @@ class Daemon:
                 with contextlib.suppress(asyncio.CancelledError):
                     await task
         await self._leave_on_shutdown()
-        await self._flush_alerts()
+        flush_alerts(self.alerts, self.link)
         raise _Shutdown
-
-    async def _flush_alerts(self) -> None:
-        """The alerts still waiting, without the rate limit (the daemon is going)."""
-        while (picked := self.alerts.pop(math.inf)) is not None:
-            self.link.send_nowait(StatusText(severity=picked[0], text=picked[1]))
-
-    async def _leave_on_shutdown(self) -> None:
-        """Restore the operator's mission if its route is clear, retrying within the stop
-        budget; otherwise leave the avoidance and say so."""
-        g = self.guardian
-        if g is None or g.operator is None or not g.operator.items:
-            return
-        if not (g.avoiding or self.keeper.upload_interrupted or self.keeper.pending):
-            return
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + SHUTDOWN_BUDGET_S
-        now = loop.time()
-        own = self.vehicle.ownship.snapshot(now).state
-        decision = g.shutdown(
-            now,
-            own,
-            self.traffic.picture(now, own),
-            self.keeper.current_index,
-            wind_en_mps=self.vehicle.wind.estimate(now)[0],
-            unsure=not g.avoiding,
-        )
-        if decision.action != "restore" or not self.config.service.restore_mission_on_shutdown:
-            why = (
-                decision.reason
-                if decision.action != "restore"
-                else "service.restore_mission_on_shutdown is false"
-            )
-            log.warning(
-                "leaving the avoidance on the autopilot (%s); the state file keeps the "
-                "operator's mission",
-                why,
-            )
-            _say_left_in_place(self.link)
-            return
-        log.info(
-            "restoring the operator's mission before exit (current item %s)", decision.current_index
-        )
-        if await self.keeper.restore_within(decision, deadline):
-            log.info("operator's mission restored")
-            await self.command_queue.drain(max(0.1, deadline - loop.time()))  # the speed reset
-        else:
-            log.error(
-                "operator's mission not restored on shutdown within %.0f s; the state "
-                "file keeps it and the next start restores it when clear",
-                SHUTDOWN_BUDGET_S,
-            )
-            _say_left_in_place(self.link)
-
-
-def _say_left_in_place(link: TelemetryLink) -> None:
-    """The ground station hears that the daemon goes and the avoidance stays."""
-    text = "DAA: exiting, avoidance left in place"
-    link.send_nowait(StatusText(severity=mav.MAV_SEVERITY_CRITICAL, text=text))
-
-
-def _log_tick(
-    decision: Decision,
-    now: float,
-    reason: str,
-    acted: bool,
-    tick_ms: float,
-    current: int | None,
-    wind: tuple[float, float],
-) -> TickRecord:
-    """One replan line in the log (INFO when it planned or saw a threat), and its record."""
-    s = decision.stats
-    fields = {
-        "event": "replan",
-        "action": decision.action,
-        "advisory": decision.advisory,
-        "tracks": s.tracks,
-        "conflicts": s.conflicts,
-        "chosen": s.chosen,
-        "solve_ms": s.solve_ms,
-        "tick_ms": round(tick_ms, 2),
-        "note": s.note,
-        "current_index": current,
-        "wind": f"{wind[0]:.1f},{wind[1]:.1f}",
-        "upload": "queued" if acted and decision.uploads else "none",
-    }
-    planned = decision.plan is not None or decision.action in ("upload", "restore", "fallback")
-    level = logging.INFO if planned or decision.threats else logging.DEBUG
-    log.log(
-        level, "replan: %s: %s; %s", decision.action, reason, kv(fields), extra={"fields": fields}
-    )
-    return TickRecord(
-        time_s=now,
-        action=decision.action,
-        reason=reason,
-        advisory=decision.advisory,
-        acted=acted,
-        tracks=s.tracks,
-        conflicts=s.conflicts,
-        chosen=s.chosen,
-        solve_ms=s.solve_ms,
-        tick_ms=tick_ms,
-        current_index=current,
-    )
 
 
 def run_daemon(config: Config) -> int:
@@ -722,6 +580,7 @@ def run_daemon(config: Config) -> int:
 
 
 __all__ = [
+    "SHUTDOWN_BUDGET_S",
     "CommandRecord",
     "Daemon",
     "TelemetryLink",

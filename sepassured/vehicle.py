@@ -35,6 +35,9 @@ AIRSPEED_SMOOTHING_S = 10.0
 out."""
 AIRSPEED_STALE_S = 5.0
 """VFR_HUD comes at 1-4 Hz; older than this, the airspeed is not known."""
+SPEED_SETTLE_S = 20.0
+"""An airspeed command takes the aircraft ~10 s to follow (1 m/s^2 for a few m/s, then
+the smoothing): only then does the airspeed held say how well it holds its commands."""
 REBOOT_BACKSTEP_S = 2.0
 """The autopilot's boot time going back by more than this: it restarted."""
 
@@ -56,6 +59,7 @@ class Vehicle:
         self.mission_mode = False
         self._boot_ms: int | None = None
         self._airspeed: tuple[float, float] | None = None  # (smoothed m/s, time)
+        self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
 
     @property
     def heard(self) -> bool:
@@ -108,6 +112,20 @@ class Vehicle:
         if self._airspeed is None or now_s - self._airspeed[1] > AIRSPEED_STALE_S:
             return None
         return self._airspeed[0]
+
+    def airspeed_ratio(self, commanded_mps: float | None, now_s: float) -> float:
+        """The airspeed the autopilot holds over ``commanded_mps``, the one its mission
+        commands (a SITL plane that cannot reach its trim), once the command has stood
+        ``SPEED_SETTLE_S`` in the mission mode; else 1."""
+        if commanded_mps is None or not self.mission_mode:
+            self._commanded = None
+            return 1.0
+        if self._commanded is None or self._commanded[0] != commanded_mps:
+            self._commanded = (commanded_mps, now_s)
+        measured = self.airspeed_mps(now_s)
+        if measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S:
+            return 1.0
+        return measured / commanded_mps
 
     def _heartbeat(self, hb: Heartbeat, now_s: float) -> Change | None:
         self.ownship.update(hb, now_s)
