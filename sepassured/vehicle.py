@@ -38,6 +38,12 @@ AIRSPEED_STALE_S = 5.0
 SPEED_SETTLE_S = 20.0
 """An airspeed command takes the aircraft ~10 s to follow (1 m/s^2 for a few m/s, then
 the smoothing): only then does the airspeed held say how well it holds its commands."""
+START_SETTLE_S = 2.0
+"""A daemon started while the autopilot flies its mission finds a command that has stood
+for as long as the aircraft has flown it: the airspeed held counts once it has been
+measured this long, not ``SPEED_SETTLE_S`` after the start (PX4 SIH, a conflict 2 s after
+the start: planned at FW_AIRSPD_TRIM 15 m/s while the plane, at full throttle, held 13.7,
+and 274 m behind its node times 150 s later)."""
 REBOOT_BACKSTEP_S = 2.0
 """The autopilot's boot time going back by more than this: it restarted."""
 
@@ -60,6 +66,8 @@ class Vehicle:
         self._boot_ms: int | None = None
         self._airspeed: tuple[float, float] | None = None  # (smoothed m/s, time)
         self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
+        self._airspeed_since_s = 0.0  # the airspeed measured without a gap since then
+        self._at_start = True  # no mission-mode change seen yet: the command in force stood
 
     @property
     def heard(self) -> bool:
@@ -103,6 +111,7 @@ class Vehicle:
         old = self._airspeed
         if old is None or now_s - old[1] > AIRSPEED_STALE_S:
             self._airspeed = (airspeed_mps, now_s)
+            self._airspeed_since_s = now_s
             return
         a = min(1.0, (now_s - old[1]) / AIRSPEED_SMOOTHING_S)
         self._airspeed = (old[0] + a * (airspeed_mps - old[0]), now_s)
@@ -116,14 +125,21 @@ class Vehicle:
     def airspeed_ratio(self, commanded_mps: float | None, now_s: float) -> float:
         """The airspeed the autopilot holds over ``commanded_mps``, the one its mission
         commands (a SITL plane that cannot reach its trim), once the command has stood
-        ``SPEED_SETTLE_S`` in the mission mode; else 1."""
+        ``SPEED_SETTLE_S`` in the mission mode (the first, found in force at the start in
+        the mission mode, once the airspeed has been measured ``START_SETTLE_S``); else 1."""
         if commanded_mps is None or not self.mission_mode:
+            if self.heartbeat is not None and not self.mission_mode:
+                self._at_start = False  # its next entry into the mission mode is a change
             self._commanded = None
             return 1.0
         if self._commanded is None or self._commanded[0] != commanded_mps:
-            self._commanded = (commanded_mps, now_s)
+            since = now_s - SPEED_SETTLE_S if self._at_start else now_s
+            self._commanded = (commanded_mps, since)
+            self._at_start = False
         measured = self.airspeed_mps(now_s)
         if measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S:
+            return 1.0
+        if now_s - self._airspeed_since_s < START_SETTLE_S:
             return 1.0
         return measured / commanded_mps
 

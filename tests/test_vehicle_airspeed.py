@@ -1,0 +1,84 @@
+"""The airspeed the autopilot holds against the one it is told (Vehicle.airspeed_ratio),
+from HEARTBEAT and VFR_HUD as the autopilots send them.
+
+PX4's SIH plane at full throttle holds 13.7 m/s against its FW_AIRSPD_TRIM of 15: the
+node times must follow 13.7 from the first replan, also when the daemon starts (or
+restarts) while the plane is already on its leg (PX4 SIH: a conflict 2 s after the start
+was planned at 15 m/s, and the plane was 274 m behind its node times 150 s later).
+"""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sepassured.mavlink.modes import FlightMode, custom_mode
+from sepassured.model.events import Heartbeat, VfrHud
+from sepassured.model.tracks import OwnshipConfig
+from sepassured.vehicle import SPEED_SETTLE_S, START_SETTLE_S, Vehicle
+
+TRIM_MPS = 15.0
+HELD_MPS = 13.7
+
+
+def _heartbeat(mode: FlightMode) -> Heartbeat:
+    return Heartbeat(
+        system_id=1,
+        component_id=1,
+        vehicle_type=mav.MAV_TYPE_FIXED_WING,
+        autopilot=mav.MAV_AUTOPILOT_PX4,
+        base_mode=mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_SAFETY_ARMED,
+        custom_mode=custom_mode("px4", mode),
+        system_status=mav.MAV_STATE_ACTIVE,
+    )
+
+
+def _fly(
+    vehicle: Vehicle, mode: FlightMode, t0_s: float, t1_s: float, airspeed_mps: float
+) -> list[tuple[float, float]]:
+    """HEARTBEAT at 1 Hz and VFR_HUD at 4 Hz from t0 to t1; the ratio at each VFR_HUD."""
+    out = []
+    t = t0_s
+    while t < t1_s:
+        if abs(t - round(t)) < 1e-9:
+            vehicle.update(_heartbeat(mode), t)
+        vehicle.update(
+            VfrHud(system_id=1, component_id=1, airspeed_mps=airspeed_mps, groundspeed_mps=0.0), t
+        )
+        out.append((t, vehicle.airspeed_ratio(TRIM_MPS, t)))
+        t += 0.25
+    return out
+
+
+def test_a_daemon_started_on_the_leg_times_nodes_at_the_held_airspeed_at_once() -> None:
+    vehicle = Vehicle(OwnshipConfig(), system_id=1)
+    ratios = _fly(vehicle, FlightMode.AUTO, 0.0, 10.0, HELD_MPS)
+    # After START_SETTLE_S of VFR_HUD, not SPEED_SETTLE_S: the command stood before.
+    early = [r for t, r in ratios if t < START_SETTLE_S]
+    later = [r for t, r in ratios if t >= START_SETTLE_S + 0.25]
+    assert early and all(r == 1.0 for r in early)
+    assert later and all(r == pytest.approx(HELD_MPS / TRIM_MPS) for r in later)
+
+
+def test_a_new_command_or_a_new_entry_into_the_mission_waits_for_the_aircraft() -> None:
+    vehicle = Vehicle(OwnshipConfig(), system_id=1)
+    # Started on the ground, out of the mission mode: the entry into it is a change ...
+    _fly(vehicle, FlightMode.LOITER, 0.0, 5.0, HELD_MPS)
+    ratios = _fly(vehicle, FlightMode.AUTO, 5.0, 40.0, HELD_MPS)
+    unsettled = [r for t, r in ratios if t < 5.0 + SPEED_SETTLE_S - 0.25]
+    settled = [r for t, r in ratios if t >= 5.0 + SPEED_SETTLE_S + 0.25]
+    assert unsettled and all(r == 1.0 for r in unsettled)
+    assert settled and all(r == pytest.approx(HELD_MPS / TRIM_MPS) for r in settled)
+    # ... and so is a new command after it: 1 until it has stood SPEED_SETTLE_S.
+    t = 40.0
+    vehicle.update(_heartbeat(FlightMode.AUTO), t)
+    assert vehicle.airspeed_ratio(18.0, t) == 1.0
+    assert vehicle.airspeed_ratio(18.0, t + SPEED_SETTLE_S - 1.0) == 1.0
+
+
+def test_started_in_the_mission_mode_but_then_left_it_the_start_rule_is_spent() -> None:
+    vehicle = Vehicle(OwnshipConfig(), system_id=1)
+    _fly(vehicle, FlightMode.AUTO, 0.0, 1.0, HELD_MPS)  # not yet measured long enough
+    _fly(vehicle, FlightMode.LOITER, 1.0, 3.0, HELD_MPS)
+    ratios = _fly(vehicle, FlightMode.AUTO, 3.0, 10.0, HELD_MPS)
+    assert all(r == 1.0 for _t, r in ratios)
