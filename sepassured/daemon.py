@@ -465,7 +465,7 @@ class Daemon:
         self.counters["ticks"] += 1
         acted = self._carry_out(decision, now)
         reason = decision.reason if own.ok else f"{decision.reason} ({own.reason})"
-        self.history.append(log_tick(decision, now, reason, acted, tick_ms, current, wind))
+        self.history.append(log_tick(decision, now, reason, acted, tick_ms, current, wind, ratio))
 
     def _carry_out(self, decision: Decision, now: float) -> bool:
         """Alerts, COLLISION messages, and the upload or fallback when acting."""

@@ -38,6 +38,7 @@ def log_tick(
     tick_ms: float,
     current: int | None,
     wind: tuple[float, float],
+    airspeed_ratio: float = 1.0,
 ) -> TickRecord:
     """One replan line in the log (INFO when it planned or saw a threat), and its record."""
     s = decision.stats
@@ -53,6 +54,7 @@ def log_tick(
         "note": s.note,
         "current_index": current,
         "wind": f"{wind[0]:.1f},{wind[1]:.1f}",
+        "airspeed_ratio": round(airspeed_ratio, 3),
         "upload": "queued" if acted and decision.uploads else "none",
     }
     planned = decision.plan is not None or decision.action in ("upload", "restore", "fallback")

@@ -399,10 +399,11 @@ def test_same_items_takes_a_frame_and_its_int_twin_as_one_datum() -> None:
 
 
 def _flown_as_predicted(
-    shift_x_m: float = 0.0, late_s: float = 0.0
+    shift_x_m: float = 0.0, late_s: float = 0.0, airspeed_ratio: float = 1.0
 ) -> tuple[Recording, tuple[Node, ...]]:
     """The avoidance flown exactly as predicted, then shifted sideways by ``shift_x_m``
-    or flown ``late_s`` behind its times."""
+    or flown ``late_s`` behind its times, by an autopilot that holds ``airspeed_ratio``
+    of the airspeed it is told."""
     mission, placement, home = _setup()
     avoid = _avoidance(mission, 150.0)
     frame = placement.frame
@@ -410,7 +411,7 @@ def _flown_as_predicted(
     t_up = T0 + 5.0
     here = Geodetic(*[float(v) for v in frame.to_geodetic(0.0, SPEED * 5.0, 704.0)])
     route = route_ahead(here, avoid, LEG_INDEX, home.alt_msl_m, airframe, "ardupilot")
-    nodes = predicted_nodes(frame, route, t_up, 1e7, airframe)
+    nodes = predicted_nodes(frame, route, t_up, 1e7, airframe, airspeed_ratio=airspeed_ratio)
     t = np.arange(T0, T0 + 300.0, 0.5)
     tn = np.array([n.t_s for n in nodes])
     before = t < t_up
@@ -459,6 +460,23 @@ def test_a_flight_5_s_late_on_the_route_is_off_in_time_not_off_the_route() -> No
     # the leg is flown at the airframe's 22 m/s cruise airspeed in still air: 110 m behind
     assert doc["max_horizontal_m"] == pytest.approx(22.0 * 5.0, rel=0.02)
     assert doc["max_off_route_m"] < 0.5
+
+
+def test_the_route_is_predicted_at_the_airspeed_ratio_the_daemon_logged() -> None:
+    # PX4's SIH plane holds 13.7 of its 15 m/s trim: the daemon times its nodes at 0.913
+    # of what it commands, and logs it on the replan line that queued the upload.
+    rec, _ = _flown_as_predicted(airspeed_ratio=0.9)
+    unlogged = build_report(rec, load_scenario(HEAD_ON))["deviation"]
+    # without the ratio the prediction runs ahead: 10 % of 22 m/s over the 235 s flown
+    assert unlogged["max_horizontal_m"] > 400.0
+    assert unlogged["per_upload"][0]["airspeed_ratio"] == 1.0
+    offset = 1.7e9
+    line = {**_log_line(T0 + 4.9, "upload", offset), "event": "replan", "upload": "queued"}
+    logged = dataclasses.replace(
+        rec, unix_offset_s=offset, daemon_log=({**line, "airspeed_ratio": 0.9},)
+    )
+    doc = build_report(logged, load_scenario(HEAD_ON))["deviation"]
+    assert doc["max_horizontal_m"] < 0.5 and doc["per_upload"][0]["airspeed_ratio"] == 0.9
 
 
 def test_a_sitl_that_stalls_does_not_count_as_deviation() -> None:

@@ -56,6 +56,7 @@ class Deviation:
     aircraft got there: the part of ``max_horizontal_m`` that is not timing."""
     samples: int
     predicted: tuple[Node, ...]
+    airspeed_ratio: float = 1.0
 
 
 def first_index(
@@ -106,9 +107,11 @@ def deviation(
     mission_current: Sequence[tuple[float, MissionCurrent]],
     set_current: Sequence[TapSetCurrent],
     wind: Sequence[tuple[float, WindEstimate]],
+    airspeed_ratio: float = 1.0,
 ) -> Deviation | None:
     """The upload's predicted route against ``flight`` until ``until_s`` (None when the
-    flight has no samples there or the mission has no route)."""
+    flight has no samples there or the mission has no route); ``airspeed_ratio``: the
+    airspeed held over the one commanded, as the daemon counted it for this upload."""
     start, index, how = first_index(upload, mission_current, set_current, flavour)
     mission = Mission.from_wire(upload.items, flavour)
     if not mission.items or start >= until_s or start > flight.t_s[-1]:
@@ -120,7 +123,15 @@ def deviation(
     route = route_ahead(here, mission, index, home_alt_m, airframe, flavour)
     if len(route) < 2:
         return None
-    nodes = predicted_nodes(frame, route, start, HORIZON_M, airframe, wind_at(wind, start))
+    nodes = predicted_nodes(
+        frame,
+        route,
+        start,
+        HORIZON_M,
+        airframe,
+        wind_at(wind, start),
+        airspeed_ratio=airspeed_ratio,
+    )
     tn = np.array([n.t_s for n in nodes])
     end = min(until_s, float(tn[-1]))
     keep = (flight.t_s >= start) & (flight.t_s <= end)
@@ -156,6 +167,7 @@ def deviation(
         max_off_route_m=float(np.max(off)),
         samples=int(t.size),
         predicted=shown,
+        airspeed_ratio=airspeed_ratio,
     )
 
 

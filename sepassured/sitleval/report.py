@@ -38,6 +38,7 @@ import numpy as np
 from sepassured import separation
 from sepassured.airframe import Airframe, AirframeConfig, airframe_for
 from sepassured.flightpath import SPEED_DEFAULT, SPEED_UNCHANGED
+from sepassured.guardian import MAX_AIRSPEED_RATIO, MIN_AIRSPEED_RATIO
 from sepassured.model import frozen
 from sepassured.model.missions import (
     SPEED_TYPE_GROUND_SPEED,
@@ -422,6 +423,7 @@ def _deviations(
     assert rec.placement is not None
     frame = rec.placement.frame
     out: list[Deviation | None] = []
+    ratios = logged_ratios(accepted, rec)
     for i, u in enumerate(accepted):
         until = accepted[i + 1].t_s if i + 1 < len(accepted) else float(flight.t_s[-1])
         out.append(
@@ -436,8 +438,28 @@ def _deviations(
                 mission_current=rec.mission_current,
                 set_current=rec.set_current,
                 wind=rec.wind_estimates,
+                airspeed_ratio=ratios[i],
             )
         )
+    return out
+
+
+def logged_ratios(accepted: Sequence[TapUpload], rec: Recording) -> list[float]:
+    """For each upload, the airspeed ratio the daemon timed it with (held over commanded,
+    as the guardian bounds it): that of its last replan line that queued an upload
+    before the autopilot's ACK; 1 when the log has none (a daemon that did not log it)."""
+    queued = [
+        (t, float(line["airspeed_ratio"]))
+        for line in rec.daemon_log
+        if line.get("event") == "replan" and line.get("upload") == "queued"
+        if isinstance(line.get("airspeed_ratio"), int | float)
+        if (t := log_time(line, rec.unix_offset_s)) is not None
+    ]
+    out = []
+    for u in accepted:
+        before = [r for t, r in queued if u.started_s - LOG_MATCH_S <= t <= u.t_s + LOG_SLACK_S]
+        ratio = before[-1] if before else 1.0
+        out.append(min(max(ratio, MIN_AIRSPEED_RATIO), MAX_AIRSPEED_RATIO))
     return out
 
 
@@ -461,6 +483,7 @@ def _deviation_json(
                 "max_vertical_m": _r(d.max_vertical_m, 1),
                 "max_vertical_at": _r(d.max_vertical_at_s - t0),
                 "max_off_route_m": _r(d.max_off_route_m, 1),
+                "airspeed_ratio": _r(d.airspeed_ratio, 3),
             }
         )
     real = [d for d in devs if d is not None]
