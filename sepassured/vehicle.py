@@ -100,9 +100,13 @@ class Vehicle:
             self.wind.on_estimate(event, now_s)
         elif isinstance(event, VfrHud):
             own = self.ownship.snapshot(now_s).state
+            through_air = event.airspeed_mps
             if own is not None:
                 self.wind.on_airspeed(event, own.heading_deg, own.velocity_ned_mps, now_s)
-            self._smooth_airspeed(event.airspeed_mps, now_s)
+                (wind_e, wind_n), _source = self.wind.estimate(now_s)
+                north, east, _down = own.velocity_ned_mps
+                through_air = math.hypot(east - wind_e, north - wind_n)
+            self._smooth_airspeed(through_air, now_s)
         return None
 
     def _smooth_airspeed(self, airspeed_mps: float, now_s: float) -> None:
@@ -117,7 +121,12 @@ class Vehicle:
         self._airspeed = (old[0] + a * (airspeed_mps - old[0]), now_s)
 
     def airspeed_mps(self, now_s: float) -> float | None:
-        """The airspeed the aircraft holds (VFR_HUD, smoothed); None: not known."""
+        """The airspeed the aircraft holds, smoothed, as the node times use it: its ground
+        velocity less the wind estimate, at each VFR_HUD (VFR_HUD's own airspeed without
+        a ground velocity). Not VFR_HUD's: ArduPlane SITL reports 22.0 m/s, an equivalent
+        airspeed, while it flies 23.5 over the ground in still air and WIND says 0.9 of
+        it is wind; node times at 22 + 0.9 m/s were 97 m behind after 117 s. None: not
+        known."""
         if self._airspeed is None or now_s - self._airspeed[1] > AIRSPEED_STALE_S:
             return None
         return self._airspeed[0]

@@ -13,7 +13,14 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sepassured.mavlink.modes import FlightMode, custom_mode
-from sepassured.model.events import Heartbeat, VfrHud
+from sepassured.model.events import (
+    GlobalPosition,
+    GnssFix,
+    Heartbeat,
+    HomePosition,
+    VfrHud,
+    WindEstimate,
+)
 from sepassured.model.tracks import OwnshipConfig
 from sepassured.vehicle import SPEED_SETTLE_S, START_SETTLE_S, Vehicle
 
@@ -82,3 +89,56 @@ def test_started_in_the_mission_mode_but_then_left_it_the_start_rule_is_spent() 
     _fly(vehicle, FlightMode.LOITER, 1.0, 3.0, HELD_MPS)
     ratios = _fly(vehicle, FlightMode.AUTO, 3.0, 10.0, HELD_MPS)
     assert all(r == 1.0 for _t, r in ratios)
+
+
+def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() -> None:
+    # ArduPlane SITL in still air at 700 m: VFR_HUD says 22.0 m/s (an equivalent
+    # airspeed, AIRSPEED_CRUISE), the plane makes 23.5 m/s over the ground, and its WIND
+    # estimate puts 0.9 m/s of that down to a tailwind. Node times at 22 + 0.9 ran 97 m
+    # behind in 117 s; at ratio x 22 + 0.9 with the ratio from the ground velocity less
+    # the wind, they run on time.
+    cruise, ground_north, wind_north = 22.0, 23.5, 0.9
+    vehicle = Vehicle(OwnshipConfig(), system_id=1)
+    fix = GnssFix(
+        system_id=1,
+        component_id=1,
+        fix_type=3,
+        satellites_visible=10,
+        lat_deg=-35.36,
+        lon_deg=149.16,
+        alt_msl_m=704.0,
+        eph=1.0,
+        epv=1.0,
+        ground_speed_mps=ground_north,
+        course_deg=0.0,
+    )
+    t = 0.0
+    vehicle.update(HomePosition(system_id=1, component_id=1, lat_deg=-35.36, lon_deg=149.16,
+                                alt_msl_m=584.0), t)  # fmt: skip
+    while t < 10.0:
+        vehicle.update(fix, t)
+        vehicle.update(
+            GlobalPosition(
+                system_id=1,
+                component_id=1,
+                time_boot_ms=int(1000 * (100.0 + t)),
+                lat_deg=-35.36,
+                lon_deg=149.16,
+                alt_msl_m=704.0,
+                relative_alt_m=120.0,
+                velocity_ned_mps=(ground_north, 0.0, 0.0),
+                heading_deg=0.0,
+            ),
+            t,
+        )
+        vehicle.update(WindEstimate(system_id=1, component_id=1,
+                                    wind_ned_mps=(wind_north, 0.0, 0.0)), t)  # fmt: skip
+        vehicle.update(_heartbeat(FlightMode.AUTO), t)
+        vehicle.update(
+            VfrHud(system_id=1, component_id=1, airspeed_mps=cruise, groundspeed_mps=ground_north),
+            t,
+        )
+        t += 0.25
+    ratio = vehicle.airspeed_ratio(cruise, t)
+    assert ratio == pytest.approx((ground_north - wind_north) / cruise)
+    assert cruise * ratio + wind_north == pytest.approx(ground_north)
