@@ -9,6 +9,8 @@ was planned at 15 m/s, and the plane was 274 m behind its node times 150 s later
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -22,6 +24,8 @@ from sepassured.model.events import (
     WindEstimate,
 )
 from sepassured.model.tracks import OwnshipConfig
+from sepassured.sim import telemetry
+from sepassured.sim.aircraft import Aircraft, AircraftLimits, AircraftState
 from sepassured.vehicle import SPEED_SETTLE_S, START_SETTLE_S, Vehicle
 
 TRIM_MPS = 15.0
@@ -142,3 +146,51 @@ def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() 
     ratio = vehicle.airspeed_ratio(cruise, t)
     assert ratio == pytest.approx((ground_north - wind_north) / cruise)
     assert cruise * ratio + wind_north == pytest.approx(ground_north)
+
+
+@pytest.mark.parametrize(
+    ("case", "limits"),
+    [
+        # PX4's SIH plane: trim 15 m/s, full throttle gives 13.7
+        ("px4-sih", AircraftLimits(cruise_airspeed_mps=15.0, min_airspeed_mps=10.0,
+                                   max_airspeed_mps=20.0, thrust_airspeed_mps=13.7)),
+        # ArduPlane SITL at 704 m: told and reporting 22.0, it flies 23.5 through the air
+        ("arduplane-sitl", AircraftLimits(cruise_airspeed_mps=22.0, min_airspeed_mps=10.0,
+                                          max_airspeed_mps=30.0, eas2tas=1.068)),
+    ],
+)  # fmt: skip
+def test_fed_the_sim_autopilots_telemetry_the_node_speed_is_the_speed_flown(
+    case: str, limits: AircraftLimits
+) -> None:
+    wind_enu = (0.0, 2.0, 0.0)  # a 2 m/s tailwind on the northbound leg
+    start = AircraftState(time_s=0.0, east_m=0.0, north_m=0.0, alt_msl_m=704.0,
+                          heading_deg=0.0, airspeed_mps=limits.cruise_airspeed_mps)  # fmt: skip
+    ac = Aircraft(start, limits, wind_enu_mps=wind_enu)
+    ac.hold_heading(0.0, 704.0)
+    vehicle = Vehicle(OwnshipConfig(), system_id=1)
+    home = telemetry.home(-35.36, 149.16, 584.0)
+    vehicle.update(dataclasses.replace(home, system_id=1, component_id=1), 0.0)
+    t = 0.0
+    while t < 60.0:
+        ac.step(0.25)
+        t += 0.25
+        s = ac.state
+        for event in (
+            telemetry.heartbeat("px4", FlightMode.AUTO, True),
+            telemetry.gps(s, -35.36, 149.16),
+            telemetry.position(s, -35.36, 149.16, 584.0, int(1000 * t)),
+            telemetry.wind("px4", wind_enu),
+            telemetry.vfr_hud(s, True, limits.eas2tas),
+        ):
+            # as the codec stamps them: from the autopilot, system 1 component 1
+            vehicle.update(dataclasses.replace(event, system_id=1, component_id=1), t)
+    s = ac.state
+    hud = telemetry.vfr_hud(s, True, limits.eas2tas)
+    ratio = vehicle.airspeed_ratio(limits.cruise_airspeed_mps, t)
+    # the ground speed the node times assume: the command x the ratio, plus the wind
+    assert limits.cruise_airspeed_mps * ratio + wind_enu[1] == pytest.approx(
+        s.ground_north_mps, rel=0.005
+    )
+    # ... which neither the trim (PX4) nor VFR_HUD's airspeed (ArduPlane) gives
+    naive = limits.cruise_airspeed_mps if case == "px4-sih" else hud.airspeed_mps
+    assert abs(naive + wind_enu[1] - s.ground_north_mps) > 1.0

@@ -141,6 +141,14 @@ class AircraftLimits:
     """Waypoint acceptance radius when a waypoint gives none."""
     loiter_radius_m: float = 80.0
     """Radius of loiter circles when none is given."""
+    thrust_airspeed_mps: float | None = None
+    """The fastest airspeed the engine gives in level flight, whatever is commanded (None:
+    any inside the limits). PX4's SIH airplane at full throttle: 13.7 m/s against its
+    15 m/s FW_AIRSPD_TRIM."""
+    eas2tas: float = 1.0
+    """True airspeed flown per unit of the (equivalent) airspeed commanded and reported:
+    the thinner air aloft. ArduPlane SITL at 704 m AMSL: told and reporting 22.0 m/s, it
+    flew 23.5 m/s over the ground in still air (1.068)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -157,6 +165,7 @@ class AircraftLimits:
             "climb_tau_s",
             "acceptance_radius_m",
             "loiter_radius_m",
+            "eas2tas",
         ):
             value = getattr(self, name)
             _finite(name, value)
@@ -167,6 +176,9 @@ class AircraftLimits:
                 "aircraft: expected min_airspeed_mps <= cruise_airspeed_mps <= max_airspeed_mps, "
                 f"got {self.min_airspeed_mps}, {self.cruise_airspeed_mps}, {self.max_airspeed_mps}"
             )
+        thrust = self.thrust_airspeed_mps
+        if thrust is not None and not (math.isfinite(thrust) and thrust > 0):
+            raise ValueError(f"aircraft: thrust_airspeed_mps: expected > 0, got {thrust}")
         for name in ("max_bank_deg", "max_climb_fpa_deg", "max_descent_fpa_deg"):
             if getattr(self, name) >= 90:
                 raise ValueError(f"aircraft: {name}: expected an angle below 90 degrees")
@@ -611,6 +623,9 @@ class Aircraft:
         elif self._min_ground_mps > 0:
             target = max(target, self._airspeed_for_ground(self._min_ground_mps, course_cmd))
         target = min(lim.max_airspeed_mps, max(lim.min_airspeed_mps, target))
+        if lim.thrust_airspeed_mps is not None:
+            target = min(target, lim.thrust_airspeed_mps)
+        target *= lim.eas2tas
         dv = target - self._v
         self._v += max(-lim.accel_mps2 * h, min(lim.accel_mps2 * h, dv))
         v = self._v

@@ -574,7 +574,7 @@ class SimAutopilot:
             if fix:
                 self._say(telemetry.gps(s, lat, lon))
             if hud:
-                self._say(telemetry.vfr_hud(s, f.armed))
+                self._say(telemetry.vfr_hud(s, f.armed, cfg.limits.eas2tas))
         if self._due("mission_current", cfg.mission_current_hz):
             self._say(f.mission_current())
         if self._due("home", cfg.home_hz):

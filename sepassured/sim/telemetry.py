@@ -96,10 +96,12 @@ def home(lat_deg: float, lon_deg: float, alt_msl_m: float) -> HomePosition:
     return HomePosition(lat_deg=lat_deg, lon_deg=lon_deg, alt_msl_m=alt_msl_m)
 
 
-def vfr_hud(s: AircraftState, armed: bool) -> VfrHud:
+def vfr_hud(s: AircraftState, armed: bool, eas2tas: float = 1.0) -> VfrHud:
+    """VFR_HUD: the airspeed as the autopilot measures it (equivalent: the true airspeed
+    over ``eas2tas``)."""
     flying = armed and not s.on_ground
     return VfrHud(
-        airspeed_mps=s.airspeed_mps,
+        airspeed_mps=s.airspeed_mps / eas2tas,
         groundspeed_mps=s.ground_speed_mps,
         heading_deg=s.heading_deg,
         throttle_pct=CRUISE_THROTTLE_PCT if flying else 0,
