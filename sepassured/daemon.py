@@ -18,8 +18,10 @@ Rules
 * **Acting**: a decision is carried out only when ``guardian.act_when`` allows
   (``always``; ``never``: advisory; ``armed-in-mission``: armed in the mission mode, link
   connected), and never while a download or upload is in progress, while the state
-  cannot be saved, or while **a second sender claims to be the autopilot** (the link
-  reports it: the daemon alerts the ground station and waits until it is resolved).
+  cannot be saved. **A second sender claiming to be the autopilot** is never obeyed: the
+  link delivers only the bound source's frames (:mod:`sepassured.mavlink.binding`), so
+  the daemon goes on acting through the autopilot it is bound to and alerts the ground
+  station while the impostor sends (a spoofer must not be able to switch avoidance off).
 * **The airframe** (airspeeds, climb/sink limits, waypoint radius) is read from the
   autopilot's parameters at start (:mod:`sepassured.airframe`), the config filling gaps.
 * **Wind** comes from the autopilot's estimate or VFR_HUD (:mod:`sepassured.wind`).
@@ -121,6 +123,10 @@ TICK_ERROR_LOG_S = 10.0
 """A failing tick is logged with its traceback at most every 10 s (the count always)."""
 ALERT_REPEAT_S = 10.0
 """The same kind of alert goes to the ground station at most every 10 s."""
+
+
+IMPOSTOR_ALERT = "DAA: 2nd autopilot on link ignored"
+"""Repeated (``ALERT_REPEAT_S``) while a second sender claims the autopilot's ids."""
 
 
 Offload = Callable[..., Awaitable[Any]]
@@ -377,7 +383,7 @@ class Daemon:
         when = self.config.guardian.act_when
         if when == "never" or self.link.state is not LinkState.CONNECTED:
             return False
-        if self._conflict() is not None or not self.keeper.storage_ok or not self.keeper.idle:
+        if not self.keeper.storage_ok or not self.keeper.idle:
             return False
         return when == "always" or (self.vehicle.armed and self.vehicle.mission_mode)
 
@@ -415,13 +421,13 @@ class Daemon:
             if conflict is not None:
                 log.error(
                     "a second sender claims the autopilot's system and component (%s): "
-                    "not acting until it stops",
+                    "its frames are ignored; acting through the bound autopilot",
                     conflict,
                 )
             else:
                 log.warning("the second sender claiming the autopilot's ids is gone")
         if conflict is not None:
-            self._alert(mav.MAV_SEVERITY_CRITICAL, "DAA: 2 autopilots on link, not acting")
+            self._alert(mav.MAV_SEVERITY_CRITICAL, IMPOSTOR_ALERT)
         try:
             act = self._may_act()
             own = self.vehicle.ownship.snapshot(now)

@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sepassured.config import Config, parse_config
-from sepassured.daemon import Daemon
+from sepassured.daemon import IMPOSTOR_ALERT, Daemon
 from sepassured.geo import Geodetic, displace, geodetic_to_enu
 from sepassured.model.events import (
     Collision,
@@ -623,22 +623,26 @@ def test_act_when_always_uploads_even_disarmed_in_manual(tmp_path: Path) -> None
     assert not r.daemon.status()["armed"]
 
 
-def test_a_second_autopilot_on_the_link_stops_acting_until_it_is_gone(tmp_path: Path) -> None:
+def test_a_second_autopilot_on_the_link_is_ignored_and_the_conflict_still_avoided(
+    tmp_path: Path,
+) -> None:
     """While the link reports a second sender claiming the autopilot's ids (a spoofed
-    "disarmed" HEARTBEAT, or two vehicles on one system id) nothing is uploaded and the
-    ground station is told; once it is gone the conflict is avoided."""
+    "disarmed" HEARTBEAT, or two vehicles on one system id; the link never delivers its
+    frames) the ground station is told, and the conflict is avoided through the bound
+    autopilot all the same: an impostor cannot switch avoidance off."""
 
     async def script(r: Run) -> None:
         r.link.conflict = "udp 127.0.0.1:40001 claims system 1 / component 1"
         await asyncio.sleep(20.0)
-        assert r.daemon.uploads == [] and r.daemon.status()["autopilot_conflict"]
+        assert r.daemon.status()["autopilot_conflict"]
         assert "TWO AUTOPILOTS" in r.daemon._status_text()
         r.link.conflict = None
         await asyncio.sleep(10.0)
+        assert not r.daemon.status()["autopilot_conflict"]
 
     cfg = make_config(tmp_path, service={"restore_mission_on_shutdown": False})
     r = run_daemon(cfg, script, intruders=(HEAD_ON,))
-    assert _ok(r) == ["upload"] and r.daemon.uploads[0].time_s > 1000.0 + 20.0
-    assert "DAA: 2 autopilots on link, not acting" in _texts(r.link)
+    assert _ok(r) == ["upload"] and r.daemon.uploads[0].time_s < 1000.0 + 20.0
+    assert IMPOSTOR_ALERT in _texts(r.link)
     during = [h for h in r.daemon.history if h.time_s < 1019.0 and h.conflicts]
-    assert during and all(h.advisory and not h.acted for h in during)
+    assert during and any(h.acted for h in during)
