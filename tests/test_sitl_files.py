@@ -34,7 +34,13 @@ from sepassured.sim.autopilot import read_wpl
 SITL = Path(__file__).resolve().parent.parent / "sitl"
 CONFIGS = ("ardupilot.yaml", "px4.yaml", "sim-autopilot.yaml")
 SCRIPTS = ("run-ardupilot.sh", "run-px4.sh")
-SCENARIOS = ("sitl_head_on.yaml", "sitl_crossing.yaml", "sitl_two_intruders.yaml")
+SCENARIOS = (
+    "sitl_head_on.yaml",
+    "sitl_crossing.yaml",
+    "sitl_crossing_slow.yaml",
+    "sitl_two_intruders.yaml",
+    "sitl_descending.yaml",
+)
 PARAM_FILES = ("ardupilot.parm", "ardupilot-4.7.parm", "ardupilot-simadsb.parm", "px4-params.txt")
 
 GCS_PORT = 14550
