@@ -17,15 +17,40 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from sepassured.model.plan import IntruderState, Plan, PlanRequest
+
+Array = npt.NDArray[np.float64]
+Motion = Callable[[Array], Array]
+"""Positions (k, 3) at times (k,)."""
+
+
+class Knots(TypedDict):
+    """A piecewise-linear intruder: knot times, knot positions (k, 3), optional pads."""
+
+    t: Sequence[float]
+    p: Sequence[Sequence[float]]
+    pad_h: NotRequired[float]
+    pad_v: NotRequired[float]
+
+
+Intruder = tuple[Sequence[float], Sequence[float], float] | Knots | Motion
+"""One intruder description (see the module docstring)."""
 
 SAMPLE_STEP_S = 0.25
 
 
-def _knots_at(t, knot_t, knot_p):
-    knot_t = np.asarray(knot_t, dtype=float)
-    knot_p = np.asarray(knot_p, dtype=float)
+def _knots_at(
+    t: Array, knot_times: Sequence[float], knot_positions: Sequence[Sequence[float]]
+) -> Array:
+    knot_t = np.asarray(knot_times, dtype=float)
+    knot_p = np.asarray(knot_positions, dtype=float)
     out = np.empty((t.size, 3))
     for c in range(3):
         out[:, c] = np.interp(t, knot_t, knot_p[:, c])
@@ -37,28 +62,40 @@ def _knots_at(t, knot_t, knot_p):
     return out
 
 
-def _motion(intruder):
+def _motion(intruder: Intruder) -> tuple[Motion, float, float]:
     """(positions(t), pad_h, pad_v) of one intruder description."""
     if callable(intruder):
         return intruder, 0.0, 0.0
     if isinstance(intruder, dict):
+        knots = intruder
         return (
-            lambda t: _knots_at(t, intruder["t"], intruder["p"]),
+            lambda t: _knots_at(t, knots["t"], knots["p"]),
             intruder.get("pad_h", 0.0),
             intruder.get("pad_v", 0.0),
         )
-    p, v, t_ref = intruder
-    p = np.asarray(p, dtype=float)
-    v = np.asarray(v, dtype=float)
-    return (lambda t: p[None, :] + v[None, :] * (t - t_ref)[:, None]), 0.0, 0.0
+    position, velocity, t_ref = intruder
+    p = np.asarray(position, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+
+    def straight(t: Array) -> Array:
+        out: Array = p[None, :] + v[None, :] * (t - t_ref)[:, None]
+        return out
+
+    return straight, 0.0, 0.0
 
 
-def min_ratio(nodes, intruders, horizontal_m, vertical_m, step_s=SAMPLE_STEP_S):
+def min_ratio(
+    nodes: Sequence[Sequence[float]],
+    intruders: Sequence[Intruder],
+    horizontal_m: float,
+    vertical_m: float,
+    step_s: float = SAMPLE_STEP_S,
+) -> tuple[float, float | None, int | None]:
     """Smallest ratio over the flight; ``nodes``: (t, x, y, z) rows, ``intruders``: see
     the module docstring. Returns (ratio, time, index)."""
     pts = np.asarray(nodes, dtype=float)
     motions = [_motion(i) for i in intruders]
-    best = (math.inf, None, None)
+    best: tuple[float, float | None, int | None] = (math.inf, None, None)
     for a, b in itertools.pairwise(pts):
         count = max(2, math.ceil((b[0] - a[0]) / step_s) + 1)
         f = np.linspace(0.0, 1.0, count)[:, None]
@@ -75,7 +112,7 @@ def min_ratio(nodes, intruders, horizontal_m, vertical_m, step_s=SAMPLE_STEP_S):
     return best
 
 
-def describe(intruder):
+def describe(intruder: IntruderState) -> list[Intruder]:
     """The oracle's descriptions of a sepassured IntruderState: one per trajectory (or
     its constant velocity)."""
     if not intruder.trajectories:
@@ -86,13 +123,18 @@ def describe(intruder):
     ]
 
 
-def plan_min_ratio(plan, request, step_s=SAMPLE_STEP_S, truth=None):
+def plan_min_ratio(
+    plan: Plan,
+    request: PlanRequest,
+    step_s: float = SAMPLE_STEP_S,
+    truth: Sequence[Intruder] | None = None,
+) -> tuple[float, float | None, int | None]:
     """The oracle applied to a sepassured Plan and its PlanRequest; ``truth`` (a list of
     intruder descriptions, one per request intruder) replaces what the request predicts.
     Returns (ratio, time, index of the request's intruder)."""
     nodes = [(n.t_s, n.x_m, n.y_m, n.z_m) for n in plan.nodes]
     if truth is not None:
-        described = [[d] for d in truth]
+        described: list[list[Intruder]] = [[d] for d in truth]
     else:
         described = [describe(i) for i in request.intruders]
     flat = [d for ds in described for d in ds]

@@ -7,6 +7,7 @@ import math
 import time
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from sepassured.geo import PathFrame
@@ -21,6 +22,7 @@ from sepassured.sim.adsb import (
     VERTICAL_RATE_QUANTUM_MPS,
     AdsbErrorModel,
     AdsbGenerator,
+    AdsbSample,
     IntruderIdentity,
     _FastFrame,
     default_identities,
@@ -29,6 +31,8 @@ from sepassured.sim.adsb import (
 )
 from sepassured.traffic import TrackTable
 from sepassured.units import FT_M
+
+Array = npt.NDArray[np.float64]
 
 FRAME = PathFrame.from_origin(40.2338, -111.6585, 1400.0, 30.0)
 """Somewhere over Utah, the frame's y axis 30 degrees east of north."""
@@ -49,7 +53,9 @@ def crowd(n: int, *, speed_mps: float = 40.0, spread_m: float = 20_000.0) -> lis
     ]
 
 
-def errors_path(gen: AdsbGenerator, intruders: list[IntruderState], now_s: float):
+def errors_path(
+    gen: AdsbGenerator, intruders: list[IntruderState], now_s: float
+) -> tuple[AdsbSample, Array, Array, Array, Array, Array, Array]:
     """Reported minus true (at the report's truth time), in the path frame, via pymap3d."""
     s = gen.sample(intruders, now_s)
     x, y, _ = FRAME.to_path(s.lat_deg, s.lon_deg, s.alt_msl_m)
@@ -194,7 +200,7 @@ def test_flags_identity_and_fields() -> None:
         assert r.altitude_type == AltitudeType.GEOMETRIC
         assert r.emitter_type == EmitterType.LIGHT
         assert r.squawk == 1200 and r.tslc_s == 0.0
-        assert 0.0 <= r.heading_deg < 360.0
+        assert r.heading_deg is not None and 0.0 <= r.heading_deg < 360.0
     real = AdsbGenerator(FRAME, simulated=False, seed=1).reports(intruders, 0.0)
     assert all(not r.simulated for r in real)
     ids = default_identities(["head-on", "HEADON", "", "overtaking-from-behind"])

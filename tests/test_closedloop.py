@@ -3,23 +3,24 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from sepassured.cli import main
-from sepassured.scenario import bundled_scenario_path, load_scenario
-from sepassured.sim.closedloop import Manoeuvre, SimOptions, run
+from sepassured.scenario import Scenario, bundled_scenario_path, load_scenario
+from sepassured.sim.closedloop import Manoeuvre, SimOptions, SimResult, run
 from sepassured.units import FT_M
 
 TABLE3 = load_scenario(bundled_scenario_path("paper_table3"))
 
 
 @pytest.fixture(scope="module")
-def noisy():
+def noisy() -> SimResult:
     return run(TABLE3, SimOptions(seed=0))
 
 
-def test_no_loss_of_separation_with_adsb_error(noisy):
+def test_no_loss_of_separation_with_adsb_error(noisy: SimResult) -> None:
     assert noisy.reached_end
     assert noisy.los_seconds == 0.0
     assert noisy.min_separation_ratio >= 1.0
@@ -28,19 +29,19 @@ def test_no_loss_of_separation_with_adsb_error(noisy):
     assert noisy.wall_s < 60  # the issue's 20 s target is measured by `sepassured sim`
 
 
-def test_no_avoidance_loses_separation():
+def test_no_avoidance_loses_separation() -> None:
     result = run(TABLE3, SimOptions(seed=0, avoid=False))
     assert result.los_seconds > 60
     assert result.uploads == 0
 
 
-def test_perfect_reports_meet_the_elevation_target():
+def test_perfect_reports_meet_the_elevation_target() -> None:
     result = run(TABLE3, SimOptions(perfect=True))
     assert result.los_seconds == 0.0
     assert result.max_elevation_change_m / FT_M <= 600
 
 
-def test_manoeuvring_intruder_is_still_avoided():
+def test_manoeuvring_intruder_is_still_avoided() -> None:
     turn = Manoeuvre(
         intruder="crossing",
         start_s=900.0,
@@ -52,7 +53,9 @@ def test_manoeuvring_intruder_is_still_avoided():
     assert result.min_separation_ratio >= 1.0, result.decisions
 
 
-def test_sim_cli_writes_the_contract_json(tmp_path, capsys):
+def test_sim_cli_writes_the_contract_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "sim.json"
     png = tmp_path / "sim.png"
     assert main(["sim", "paper_table3", "--seed", "1", "--json", str(out), "--plot", str(png)]) == 0
@@ -74,7 +77,7 @@ def test_sim_cli_writes_the_contract_json(tmp_path, capsys):
     assert png.stat().st_size > 10_000
 
 
-def test_paper_flight_regime_meets_every_table3_target(tmp_path):
+def test_paper_flight_regime_meets_every_table3_target(tmp_path: Path) -> None:
     """With the paper's gentle flight-path angles (1 degree), the planner avoids the
     overtaking intruder sideways: no LOS, <= 600 ft, <= 1.0 deg, all within 20 s."""
     out = tmp_path / "sim.json"
@@ -87,7 +90,7 @@ def test_paper_flight_regime_meets_every_table3_target(tmp_path):
     assert doc["wall_s"] <= 20
 
 
-def _turner_scenario():
+def _turner_scenario() -> tuple[Scenario, Manoeuvre]:
     """An intruder coming the other way 3 km to the ownship's right, that turns across
     its path at t = 60 s: no conflict is predicted before the turn, and the one after
     it is a minute away."""
@@ -107,11 +110,11 @@ def _turner_scenario():
     return scenario, turn
 
 
-def _first_replan_s(result):
+def _first_replan_s(result: SimResult) -> float:
     return min(float(d.split("s ", 1)[0]) for d in result.decisions if " upload: " in d)
 
 
-def test_a_new_conflict_is_replanned_at_once():
+def test_a_new_conflict_is_replanned_at_once() -> None:
     scenario, turn = _turner_scenario()
     base = SimOptions(perfect=True, manoeuvres=(turn,), replan_period_s=60.0)
     from dataclasses import replace

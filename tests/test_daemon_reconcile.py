@@ -16,7 +16,7 @@ from sepassured.journal import Journal, fingerprint
 from sepassured.mavlink.codec import MavCodec
 from sepassured.mavlink.modes import in_mission_mode, loiter_command, mode_name
 from sepassured.model.events import Heartbeat
-from sepassured.model.missions import Mission, Waypoint, waypoint_items
+from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items
 from sepassured.reconcile import missions_match, reconcile
 from sepassured.statefile import SavedState
 
@@ -143,9 +143,11 @@ def _hb(autopilot: int, custom_mode: int, vehicle_type: int = 1, base: int = 129
         (_hb(12, 3 << 16), "px4", False, "POSCTL"),
     ],
 )
-def test_mission_mode_per_autopilot(hb: Heartbeat, flavour: str, mission: bool, name: str) -> None:
-    assert in_mission_mode(hb, flavour) is mission  # type: ignore[arg-type]
-    assert mode_name(hb, flavour) == name  # type: ignore[arg-type]
+def test_mission_mode_per_autopilot(
+    hb: Heartbeat, flavour: Flavour, mission: bool, name: str
+) -> None:
+    assert in_mission_mode(hb, flavour) is mission
+    assert mode_name(hb, flavour) == name
 
 
 def test_fallback_command_long_is_real_mavlink_from_the_link_codec() -> None:

@@ -28,6 +28,7 @@ from test_daemon_virtual import (
 from sepassured.config import Config
 from sepassured.daemon import Daemon
 from sepassured.model.events import LinkState, StatusText
+from sepassured.model.missions import Flavour
 from sepassured.notify import Notifier
 from sepassured.statefile import StateFile
 from sepassured.testing import FakeMissionUploader, ScriptedLink, VirtualTimeLoop, inline_offload
@@ -150,13 +151,13 @@ def test_statustext_is_rate_limited_most_severe_first(tmp_path: Path) -> None:
     ],
 )
 def test_fallback_command_per_flavour(
-    tmp_path: Path, flavour: str, fallback: str, command: tuple[int, tuple[float, ...]]
+    tmp_path: Path, flavour: Flavour, fallback: str, command: tuple[int, tuple[float, ...]]
 ) -> None:
     async def script(r: Run) -> None:
         await asyncio.sleep(10.0)
 
     cfg = make_config(tmp_path, planner=NO_ROOM, guardian={"fallback": fallback})
-    up = FakeMissionUploader(flavour, operator_mission(), current_index=1)  # type: ignore[arg-type]
+    up = FakeMissionUploader(flavour, operator_mission(), current_index=1)
     r = run_daemon(cfg, script, uploader=up, intruders=(HEAD_ON,))
     assert r.ap.commands == [command]
     assert [(c.action, c.result.ok) for c in r.daemon.commands_sent] == [(fallback, True)]

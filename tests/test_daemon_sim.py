@@ -21,7 +21,7 @@ from sepassured.geo import displace
 from sepassured.mavlink.codec import MavCodec
 from sepassured.mavlink.modes import FlightMode
 from sepassured.model.events import Collision, StatusText
-from sepassured.model.missions import Mission, Waypoint, waypoint_items, wire_seq
+from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items, wire_seq
 from sepassured.notify import Notifier
 from sepassured.reconcile import missions_match
 from sepassured.sim.autopilot import SimAutopilot, SimAutopilotConfig
@@ -49,7 +49,9 @@ async def _until(pred: Callable[[], bool], timeout_s: float, what: str) -> None:
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_daemon_against_the_sim_autopilot_avoids_and_restores(tmp_path: Path, flavour: str) -> None:
+def test_daemon_against_the_sim_autopilot_avoids_and_restores(
+    tmp_path: Path, flavour: Flavour
+) -> None:
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notify.bind(str(tmp_path / "notify.sock"))
     notify.setblocking(False)
@@ -65,14 +67,14 @@ def test_daemon_against_the_sim_autopilot_avoids_and_restores(tmp_path: Path, fl
 
     async def main() -> None:
         ap_cfg = SimAutopilotConfig(
-            flavour=flavour,  # type: ignore[arg-type]
+            flavour=flavour,
             home_lat_deg=HOME[0],
             home_lon_deg=HOME[1],
             home_alt_msl_m=HOME[2],
             airborne=True,
             start_alt_msl_m=ALT,
             mode=FlightMode.AUTO,
-            mission=OPERATOR.to_wire(flavour, 0),  # type: ignore[arg-type]
+            mission=OPERATOR.to_wire(flavour, 0),
         )
         collector = asyncio.create_task(collect())
         async with SimAutopilot(ap_cfg) as ap:
@@ -146,10 +148,10 @@ def test_daemon_against_the_sim_autopilot_avoids_and_restores(tmp_path: Path, fl
                 assert rec.ok and rec.action == "upload"
                 # The autopilot stores exactly the avoidance, with its first item current.
                 stored = ap.mission
-                expected = rec.mission.to_wire(flavour, rec.current_index)  # type: ignore[arg-type]
+                expected = rec.mission.to_wire(flavour, rec.current_index)
                 assert len(stored) == len(expected)
                 assert [it.command for it in stored] == [it.command for it in expected]
-                first = wire_seq(rec.current_index or 0, flavour)  # type: ignore[arg-type]
+                first = wire_seq(rec.current_index or 0, flavour)
                 await _until(lambda: ap.current_seq >= first, 5.0, "the avoidance being flown")
                 assert ap.current_seq < len(stored) - 1  # not yet back on the operator's leg
                 assert daemon.status()["avoiding"]
@@ -160,7 +162,7 @@ def test_daemon_against_the_sim_autopilot_avoids_and_restores(tmp_path: Path, fl
             # returned to its default speed.
             await _until(lambda: len(daemon.uploads) >= 2, 30.0, "the restore")
             assert [u.action for u in daemon.uploads if u.ok] == ["upload", "restore"]
-            back = Mission.from_wire(ap.mission, flavour)  # type: ignore[arg-type]
+            back = Mission.from_wire(ap.mission, flavour)
             assert missions_match(back, OPERATOR)
             await _until(lambda: bool(daemon.commands_sent), 10.0, "the speed reset")
             assert [c.action for c in daemon.commands_sent] == ["default speed"]

@@ -13,6 +13,7 @@ import pytest
 from sepassured.daemon import Daemon
 from sepassured.mavlink.codec import MavCodec
 from sepassured.model.events import AdsbFlag
+from sepassured.model.missions import Flavour
 from sepassured.scenario import bundled_scenario_path, load_scenario
 from sepassured.sim.autopilot import SimAutopilot
 from sepassured.sim.clock import run_scaled
@@ -23,7 +24,7 @@ TIME_SCALE = float(os.environ.get("SEPASSURED_E2E_TIME_SCALE", "40"))
 TABLE3 = load_scenario(bundled_scenario_path("paper_table3"))
 
 
-async def _bad_input(ap: SimAutopilot, daemon: Daemon, seen: dict[str, object]) -> None:
+async def _bad_input(ap: SimAutopilot, daemon: Daemon, seen: dict[str, int]) -> None:
     """Garbage datagrams, an ADSB_VEHICLE without valid coordinates, and every live track
     re-sent from a second system (a receiver that re-streams): from another peer."""
     loop = asyncio.get_running_loop()
@@ -62,17 +63,17 @@ async def _bad_input(ap: SimAutopilot, daemon: Daemon, seen: dict[str, object]) 
                     callsign=track.callsign,
                 )
                 tx.sendto(other.encode(twin))
-            seen["max_tracks"] = max(int(seen.get("max_tracks", 0)), len(daemon.traffic))
+            seen["max_tracks"] = max(seen.get("max_tracks", 0), len(daemon.traffic))
     finally:
         tx.close()
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_demo_end_to_end(flavour):
+def test_demo_end_to_end(flavour: Flavour) -> None:
     from sepassured.demo import run_demo
 
-    seen: dict[str, object] = {}
+    seen: dict[str, int] = {}
     result = run_scaled(
         run_demo(TABLE3, flavour=flavour, seed=5, alongside=lambda ap, d: _bad_input(ap, d, seen)),
         TIME_SCALE,

@@ -103,7 +103,7 @@ def test_from_waypoints_puts_end_on_plus_y_and_feeds_plan_request() -> None:
     )
     assert req.end_m[1] > 28_000
     back = frame.to_geodetic(*frame.end_m)
-    assert _ecef_distance(tuple(end), back) < 1e-3
+    assert _ecef_distance(end, back) < 1e-3
 
 
 def test_bad_frames_are_refused() -> None:

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 from sepassured import separation
 from sepassured.airframe import Airframe
 from sepassured.config import GuardianConfig
+from sepassured.decision import Decision
 from sepassured.flightpath import predicted_nodes, route_ahead
 from sepassured.geo import Geodetic, PathFrame
 from sepassured.guardian import RESTORE_HOLD_S, Guardian
 from sepassured.model.events import AdsbFlag, HomePosition, TrafficReport
-from sepassured.model.missions import MavCmd, MavFrame, Mission, MissionItem, Waypoint
-from sepassured.model.plan import PlannerSettings, Separation
+from sepassured.model.missions import Flavour, MavCmd, MavFrame, Mission, MissionItem, Waypoint
+from sepassured.model.plan import IntruderState, Node, PlannerSettings, Separation
 from sepassured.model.tracks import OwnshipState
 from sepassured.splice import splice
 from sepassured.traffic import TrackTable
@@ -35,7 +37,9 @@ PX4 = Airframe(**{**{f: getattr(AIRFRAME, f) for f in AIRFRAME.__dataclass_field
                   "vertical": "capture"})  # fmt: skip
 
 
-def _flown(here: Geodetic, mission: Mission, index: int, airframe: Airframe = AIRFRAME):
+def _flown(
+    here: Geodetic, mission: Mission, index: int, airframe: Airframe = AIRFRAME
+) -> tuple[Node, ...]:
     """The predicted flight of ``mission`` from ``here`` (what the guardian checks)."""
     route = route_ahead(here, mission, index, HOME.alt_msl_m, airframe, "ardupilot")
     return predicted_nodes(FRAME, route, 0.0, 30_000, airframe)
@@ -99,25 +103,33 @@ def _report(icao: int, y_m: float, v_north_mps: float, z_m: float = 2500.0) -> T
     )
 
 
-def _guardian(airframe: Airframe = AIRFRAME, flavour: str = "ardupilot", **cfg) -> Guardian:
+def _guardian(
+    airframe: Airframe = AIRFRAME, flavour: Flavour = "ardupilot", **cfg: Any
+) -> Guardian:
     g = Guardian(
         config=GuardianConfig(**{"horizon_m": 30_000, "min_upload_interval_s": 0, **cfg}),
         separation_minima=SEP,
         planner=PlannerSettings(nodes=40),
         airframe=airframe,
-        flavour=flavour,  # type: ignore[arg-type]
+        flavour=flavour,
     )
     g.set_operator_mission(_mission())
     return g
 
 
-def test_clear_sky_keeps_the_mission():
+def _uploaded(d: Decision) -> Mission:
+    """The mission a decision uploads (it must have one)."""
+    assert d.mission is not None, d.reason
+    return d.mission
+
+
+def test_clear_sky_keeps_the_mission() -> None:
     g = _guardian()
     d = g.tick(0.0, _ownship(0.0), TrackTable().picture(0.0), 1)
     assert d.action == "keep" and d.mission is None and not d.threats
 
 
-def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores():
+def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores() -> None:
     g = _guardian()
     table = TrackTable()
     table.update(_report(0xABC001, 15_000.0, -40.0), 0.0)  # head-on, same altitude
@@ -125,7 +137,7 @@ def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores():
     d = g.tick(0.0, own, table.picture(0.0), 1)
     assert d.action == "upload" and d.uploads, d.reason
     assert d.threats and d.threats[0].intruder == "ABC001"
-    mission = d.mission
+    mission = _uploaded(d)
     # splice: avoidance items first at the current index, operator's target after them
     assert d.current_index == 1
     assert mission.items[0] == _mission().items[0]
@@ -156,7 +168,7 @@ def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores():
     assert not g.avoiding
 
 
-def test_failed_upload_keeps_the_old_mission_and_retries():
+def test_failed_upload_keeps_the_old_mission_and_retries() -> None:
     g = _guardian()
     table = TrackTable()
     table.update(_report(0xABC001, 15_000.0, -40.0), 0.0)
@@ -167,7 +179,7 @@ def test_failed_upload_keeps_the_old_mission_and_retries():
     assert d2.action == "upload"
 
 
-def test_rate_limit_and_advisory_mode():
+def test_rate_limit_and_advisory_mode() -> None:
     g = _guardian(min_upload_interval_s=30)
     table = TrackTable()
     table.update(_report(0xABC001, 15_000.0, -40.0), 0.0)
@@ -178,7 +190,7 @@ def test_rate_limit_and_advisory_mode():
     assert d2.action == "keep" and "rate-limited" in d2.reason
 
 
-def test_infeasible_takes_the_fallback_once():
+def test_infeasible_takes_the_fallback_once() -> None:
     g = _guardian(fallback="loiter")
     table = TrackTable()
     # an intruder parked on the rejoin waypoint: no path can end there safely
@@ -190,7 +202,7 @@ def test_infeasible_takes_the_fallback_once():
     assert d2.action == "keep" and "infeasible" in d2.reason  # once; never fights it
 
 
-def test_infeasible_flies_the_least_bad_path():
+def test_infeasible_flies_the_least_bad_path() -> None:
     """Head-on, 80 s to meet: no climb within 8 degrees clears 500 ft in time. With no
     fallback configured, the guardian flies the path that loses separation least instead
     of flying straight through."""
@@ -205,20 +217,20 @@ def test_infeasible_flies_the_least_bad_path():
     here = Geodetic(own.lat_deg, own.lon_deg, own.alt_msl_m)
     intr = table.picture(0.0).intruders(FRAME, 0.0, own, time_s=0.0)
 
-    def report(mission):
+    def report(mission: Mission) -> separation.SeparationReport:
         return separation.check(_flown(here, mission, 1), intr, SEP)
 
-    straight, effort = report(_mission()), report(d.mission)
+    straight, effort = report(_mission()), report(_uploaded(d))
     assert straight.min_ratio < 0.1  # straight through it
     assert effort.min_ratio > 0.8  # a graze near the edge of the volume
     # simplified to what a fixed-wing flies: waypoints at least 2 radii apart
-    wps = [it for it in d.mission.items[1:] if it.command == MavCmd.NAV_WAYPOINT]
+    wps = [it for it in _uploaded(d).items[1:] if it.command == MavCmd.NAV_WAYPOINT]
     gaps = [FRAME.to_path(a.lat_deg, a.lon_deg, 0)[1] - FRAME.to_path(b.lat_deg, b.lon_deg, 0)[1]
             for a, b in zip(wps[1:], wps[:-1], strict=False)]  # fmt: skip
     assert len(wps) < 15 and min(abs(g) for g in gaps) >= 2 * AIRFRAME.waypoint_radius_m - 1
 
 
-def test_idle_without_ownship_or_mission():
+def test_idle_without_ownship_or_mission() -> None:
     g = Guardian(config=GuardianConfig(), separation_minima=SEP, planner=PlannerSettings(),
                  airframe=AIRFRAME)  # fmt: skip
     assert g.tick(0.0, _ownship(0.0), TrackTable().picture(0.0), 0).action == "idle"
@@ -226,7 +238,7 @@ def test_idle_without_ownship_or_mission():
     assert g.tick(0.0, None, TrackTable().picture(0.0), 0).action == "idle"
 
 
-def test_splice_renumbers_px4_jumps_too():
+def test_splice_renumbers_px4_jumps_too() -> None:
     wp = [Waypoint(lat_deg=40.0, lon_deg=-111.0, alt_msl_m=2600.0, speed_mps=16.0)]
     spliced, first = splice(_mission(), 1, wp, SPEED, "px4")
     assert first == 1
@@ -237,7 +249,7 @@ def test_splice_renumbers_px4_jumps_too():
     assert spliced.items[1 + k - 1].param2 == -2.0  # back to the default speed after
 
 
-def test_speed_items_are_airspeeds_on_both_autopilots():
+def test_speed_items_are_airspeeds_on_both_autopilots() -> None:
     wp = [Waypoint(lat_deg=40.0, lon_deg=-111.0, alt_msl_m=2600.0, speed_mps=16.0)]
     for flavour in ("ardupilot", "px4"):
         spliced, _ = splice(_mission(), 1, wp, SPEED, flavour)
@@ -250,7 +262,7 @@ def test_speed_items_are_airspeeds_on_both_autopilots():
 # what the guardian proves is what the autopilot flies
 
 
-def _intruders(table: TrackTable, own: OwnshipState):
+def _intruders(table: TrackTable, own: OwnshipState) -> tuple[IntruderState, ...]:
     return table.picture(own.time_s).intruders(FRAME, own.time_s, own, time_s=own.time_s)
 
 
@@ -266,7 +278,7 @@ def test_px4_avoidance_is_safe_as_px4_flies_it() -> None:
     assert d.action == "upload", d.reason
     here = Geodetic(own.lat_deg, own.lon_deg, own.alt_msl_m)
     for airframe in (PX4, AIRFRAME):
-        nodes = _flown(here, d.mission, 1, airframe)
+        nodes = _flown(here, _uploaded(d), 1, airframe)
         assert separation.check(nodes, _intruders(table, own), SEP).safe, airframe.vertical
 
 
@@ -287,7 +299,7 @@ def test_no_avoidance_below_the_floor_above_home() -> None:
     g.set_operator_mission(mission)
     d = g.tick(0.0, own, table.picture(0.0), 1)
     assert d.action == "upload" and d.stats.chosen != "vertical-below", d.reason
-    alts = [it.alt_m for it in d.mission.items if it.has_position]
+    alts = [it.alt_m for it in _uploaded(d).items if it.has_position]
     assert min(alts) >= HOME.alt_msl_m + 30.0 - 0.01, alts
 
 
@@ -301,7 +313,7 @@ def test_wind_sets_node_times_and_airspeeds() -> None:
     assert d.action == "upload" and d.plan is not None
     speeds = d.plan.leg_speeds_mps
     assert min(speeds) >= SPEED - 6.0 - 1e-6 and max(speeds) <= 1.1 * (SPEED - 6.0) + 1e-6
-    air = [it.param2 for it in d.mission.items if it.command == MavCmd.DO_CHANGE_SPEED]
+    air = [it.param2 for it in _uploaded(d).items if it.command == MavCmd.DO_CHANGE_SPEED]
     assert air[-1] == -2.0  # back to the default after the avoidance
     assert all(AIRFRAME.min_airspeed_mps <= a <= AIRFRAME.max_airspeed_mps for a in air[:-1])
     assert all(abs(a - SPEED) < 0.15 * SPEED for a in air[:-1])  # ~cruise, not ground speed
@@ -355,11 +367,11 @@ def test_an_autopilot_that_holds_less_airspeed_than_told_is_timed_as_it_flies() 
     assert d.action == "upload" and d.plan is not None
     speeds = d.plan.leg_speeds_mps
     assert min(speeds) >= 0.9 * SPEED - 1e-6 and max(speeds) <= 1.1 * 0.9 * SPEED + 1e-6
-    air = [it.param2 for it in d.mission.items if it.command == MavCmd.DO_CHANGE_SPEED]
+    air = [it.param2 for it in _uploaded(d).items if it.command == MavCmd.DO_CHANGE_SPEED]
     assert all(a == -2.0 or abs(a - SPEED) < 0.11 * SPEED for a in air)
 
 
-def test_a_conflict_on_the_final_approach_is_still_planned():
+def test_a_conflict_on_the_final_approach_is_still_planned() -> None:
     """1.8 km from the last waypoint (less than the 2 R_h a leg needs elsewhere) with a
     head-on intruder at the waypoint: with nothing after it, the guardian plans to it."""
     g = _guardian()
@@ -373,7 +385,7 @@ def test_a_conflict_on_the_final_approach_is_still_planned():
     assert "no operator waypoint ahead" not in d.reason
 
 
-def test_conflicts_is_the_ticks_route_check_alone():
+def test_conflicts_is_the_ticks_route_check_alone() -> None:
     g = _guardian()
     table = TrackTable()
     assert g.conflicts(0.0, _ownship(0.0), table.picture(0.0), 1) == frozenset()

@@ -15,7 +15,7 @@ from sepassured.inject import Injector, leg_course
 from sepassured.mavlink.codec import MavCodec
 from sepassured.mavlink.modes import FlightMode
 from sepassured.model.events import GlobalPosition, Heartbeat, TrafficReport
-from sepassured.model.missions import Mission, Waypoint, waypoint_items, wire_seq
+from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items, wire_seq
 from sepassured.scenario import parse_scenario
 from sepassured.sim.autopilot import SimAutopilot, SimAutopilotConfig
 
@@ -52,10 +52,16 @@ class Peer(asyncio.DatagramProtocol):
         ]
 
 
-def _config(flavour: str) -> SimAutopilotConfig:
-    wire = Mission.of(waypoint_items([WP1, WP2])).to_wire(flavour, 1)  # type: ignore[arg-type]
+def _where(r: TrafficReport) -> tuple[int, float, float]:
+    """A report's address and position, to 1e-7 degrees (the wire's resolution)."""
+    assert r.lat_deg is not None and r.lon_deg is not None
+    return r.icao_address, round(r.lat_deg, 7), round(r.lon_deg, 7)
+
+
+def _config(flavour: Flavour) -> SimAutopilotConfig:
+    wire = Mission.of(waypoint_items([WP1, WP2])).to_wire(flavour, 1)
     return SimAutopilotConfig(
-        flavour=flavour,  # type: ignore[arg-type]
+        flavour=flavour,
         home_lat_deg=HOME[0],
         home_lon_deg=HOME[1],
         home_alt_msl_m=HOME[2],
@@ -63,13 +69,13 @@ def _config(flavour: str) -> SimAutopilotConfig:
         start_alt_msl_m=450.0,
         mode=FlightMode.AUTO,
         mission=wire,
-        current_seq=wire_seq(1, flavour),  # type: ignore[arg-type]
+        current_seq=wire_seq(1, flavour),
         time_scale=4.0,
     )
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_injector_places_traffic_on_the_live_mission_leg(flavour: str) -> None:
+def test_injector_places_traffic_on_the_live_mission_leg(flavour: Flavour) -> None:
     async def main() -> None:
         async with SimAutopilot(_config(flavour)) as ap:
             loop = asyncio.get_running_loop()
@@ -116,11 +122,8 @@ def test_injector_places_traffic_on_the_live_mission_leg(flavour: str) -> None:
             assert inj.stats.per_intruder == {"head-on": 9, "crossing": 9}
             # the autopilot re-streamed them to the other peer, at the right places
             assert ap.counters["adsb_in"] >= 18
-            got = {(r.icao_address, round(r.lat_deg, 7), round(r.lon_deg, 7)) for r in peer.reports}
-            sent = {
-                (s.report.icao_address, round(s.report.lat_deg, 7), round(s.report.lon_deg, 7))
-                for s in inj.history
-            }
+            got = {_where(r) for r in peer.reports}
+            sent = {_where(s.report) for s in inj.history}
             assert len(sent & got) >= 16  # loopback loses nothing in practice
             scn = {"head-on": ((0, 9000), (0, -30)), "crossing": ((4000, 5000), (-40, 0))}
             for s in inj.history:

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -121,13 +122,17 @@ async def settle() -> None:
     await asyncio.sleep(0)
 
 
-def path_error(frame: PathFrame, report: TrafficReport, truth: IntruderState, t: float):
+def path_error(
+    frame: PathFrame, report: TrafficReport, truth: IntruderState, t: float
+) -> tuple[float, float]:
     x, y, z = frame.to_path(report.lat_deg, report.lon_deg, report.altitude_m)
     tx, ty, tz = truth.position_at(t)
     return math.hypot(x - tx, y - ty), z - tz
 
 
 def check_velocity(frame: PathFrame, r: TrafficReport, truth: IntruderState, tol: float) -> None:
+    assert r.heading_deg is not None and r.ground_speed_mps is not None
+    assert r.vertical_speed_mps is not None
     c = math.radians(r.heading_deg)
     v_n, v_e = r.ground_speed_mps * math.cos(c), r.ground_speed_mps * math.sin(c)
     vx, vy, _ = frame.velocity_to_path(r.lat_deg, r.lon_deg, v_n, v_e, 0.0)
@@ -197,6 +202,7 @@ def test_noisy_reports_stay_within_the_nacp_bounds(scenario_file: Path) -> None:
         errors.append(horizontal)
         assert horizontal < 2 * 92.6  # P(Rayleigh beyond 2x its 95 % radius) ~ 1e-5
         assert abs(vertical) < 25.0  # 25 ft quanta plus a few metres, plus 0.6 s of climb
+        assert got.altitude_m is not None
         steps = got.altitude_m / (25 * FT_M)
         assert abs(steps - round(steps)) < 1e-3
         assert got.simulated
@@ -301,7 +307,9 @@ async def fake_ownship() -> FakeOwnship:
     return proto
 
 
-def check_ownship_placement(fake_reports, inj: Injector, scenario_start_z: float) -> None:
+def check_ownship_placement(
+    fake_reports: Sequence[tuple[float, TrafficReport]], inj: Injector, scenario_start_z: float
+) -> None:
     # the course the wire can carry: GLOBAL_POSITION_INT velocity is in whole cm/s
     c = math.radians(FakeOwnship.COURSE)
     course = math.degrees(math.atan2(round(2000 * math.sin(c)), round(2000 * math.cos(c))))

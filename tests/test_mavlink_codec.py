@@ -552,11 +552,11 @@ def test_mission_item_reached_and_protocol_messages_with_extension_fields() -> N
     )
     assert ack[4] == (reached[4] + 1) % 256  # one sequence for events and packed messages
     got_reached, got_ack = ref_decode(reached + ack)
-    assert got_reached.seq == 4  # type: ignore[attr-defined]
-    assert got_ack.get_type() == "MISSION_ACK" and got_ack.target_system == 255  # type: ignore[attr-defined]
+    assert got_reached.seq == 4
+    assert got_ack.get_type() == "MISSION_ACK" and got_ack.target_system == 255
     # MISSION_ACK: target_system, target_component, type, mission_type, then opaque_id
     # (uint32, common.xml); MAVLink 2 drops the trailing zeros.
     payload = ack[10 : 10 + ack[1]].ljust(8, b"\0")
     assert payload[4:8] == (77).to_bytes(4, "little")
     plain = codec.pack(mav.MAVLink_mission_ack_message(255, 190, 0, 0))
-    assert ref_decode(plain)[0].get_type() == "MISSION_ACK"  # type: ignore[attr-defined]
+    assert ref_decode(plain)[0].get_type() == "MISSION_ACK"

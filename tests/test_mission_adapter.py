@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sepassured.errors import MissionError
 from sepassured.mavlink.modes import FlightMode
 from sepassured.mission import MavsdkMissionAdapter, MissionAdapterSettings
-from sepassured.model.missions import MavCmd, Mission, Waypoint, waypoint_items, wire_seq
+from sepassured.model.missions import Flavour, MavCmd, Mission, Waypoint, waypoint_items, wire_seq
 from sepassured.sim.autopilot import SimAutopilot, SimAutopilotConfig
 
 HOME = (47.0, 8.0, 400.0)
@@ -33,7 +33,7 @@ def _operator_mission() -> Mission:
     return Mission.of(waypoint_items(wps))
 
 
-def _avoidance_mission(flavour: str = "px4") -> Mission:
+def _avoidance_mission(flavour: Flavour = "px4") -> Mission:
     # Off to the east at 30 m/s, then 20 m/s, climbing. ArduPlane's ground-speed item only
     # sets a minimum ground speed, so on ArduPilot the speeds are airspeed items (as the
     # guardian makes them); PX4 takes either as its cruise airspeed.
@@ -45,7 +45,7 @@ def _avoidance_mission(flavour: str = "px4") -> Mission:
     return Mission.of(waypoint_items(wps, speed_type="air" if flavour == "ardupilot" else "ground"))
 
 
-def _config(flavour: str, **kw: object) -> SimAutopilotConfig:
+def _config(flavour: Flavour, **kw: object) -> SimAutopilotConfig:
     base: dict[str, object] = {
         "flavour": flavour,
         "home_lat_deg": HOME[0],
@@ -54,7 +54,7 @@ def _config(flavour: str, **kw: object) -> SimAutopilotConfig:
         "airborne": True,
         "start_alt_msl_m": 500.0,
         "mode": FlightMode.AUTO,
-        "mission": _operator_mission().to_wire(flavour, 0),  # type: ignore[arg-type]
+        "mission": _operator_mission().to_wire(flavour, 0),
         "time_scale": 20.0,
     }
     base.update(kw)
@@ -78,7 +78,7 @@ def _run(coro: Callable[[], Awaitable[None]]) -> None:
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_download_gives_the_operator_mission_in_the_neutral_view(flavour: str) -> None:
+def test_download_gives_the_operator_mission_in_the_neutral_view(flavour: Flavour) -> None:
     async def main() -> None:
         async with (
             SimAutopilot(_config(flavour)) as ap,
@@ -104,7 +104,7 @@ def test_download_gives_the_operator_mission_in_the_neutral_view(flavour: str) -
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_upload_sets_one_current_item_and_the_aircraft_flies_the_new_mission(
-    flavour: str,
+    flavour: Flavour,
 ) -> None:
     async def main() -> None:
         async with (
@@ -117,12 +117,12 @@ def test_upload_sets_one_current_item_and_the_aircraft_flies_the_new_mission(
             # Fly to the first waypoint (neutral index 1: index 0 is its DO_CHANGE_SPEED).
             report = await adapter.upload(new, current_index=1)
             report_time = ap.time_s - 1.0
-            target = wire_seq(1, flavour)  # type: ignore[arg-type]
+            target = wire_seq(1, flavour)
             assert report.verified and report.current_seq == target
             assert report.wire_count == len(new.items) + (1 if flavour == "ardupilot" else 0)
             # What the autopilot stores is exactly the wire mission, one current item.
             stored = ap.mission
-            expected = new.to_wire(flavour, 1)  # type: ignore[arg-type]
+            expected = new.to_wire(flavour, 1)
             body = slice(1, None) if flavour == "ardupilot" else slice(None)
             assert [(i.command, i.lat_deg, i.lon_deg, i.alt_m) for i in stored[body]] == [
                 (i.command, i.lat_deg, i.lon_deg, i.alt_m) for i in expected[body]
@@ -139,7 +139,7 @@ def test_upload_sets_one_current_item_and_the_aircraft_flies_the_new_mission(
                 if it.command == MavCmd.NAV_WAYPOINT and seq >= first
             }
             closest = dict.fromkeys(points, math.inf)
-            speeds: dict[int, list[float]] = {wire_seq(1, flavour): [], wire_seq(3, flavour): []}  # type: ignore[arg-type]
+            speeds: dict[int, list[float]] = {wire_seq(1, flavour): [], wire_seq(3, flavour): []}
             deadline = time.monotonic() + 25.0
             while ap.state.mission_state != 5:  # MISSION_STATE_COMPLETE
                 s = ap.state
@@ -163,7 +163,7 @@ def test_upload_sets_one_current_item_and_the_aircraft_flies_the_new_mission(
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_refused_upload_keeps_the_previous_mission_and_is_reported(flavour: str) -> None:
+def test_refused_upload_keeps_the_previous_mission_and_is_reported(flavour: Flavour) -> None:
     async def main() -> None:
         async with (
             SimAutopilot(_config(flavour)) as ap,
@@ -191,7 +191,7 @@ def test_refused_upload_keeps_the_previous_mission_and_is_reported(flavour: str)
             ap_small = ap.config.capacity
             assert ap_small > 30  # the default capacity takes it ...
             await adapter.upload(big, 0)
-            assert len(ap.mission) == len(big.to_wire(flavour, 0))  # type: ignore[arg-type]
+            assert len(ap.mission) == len(big.to_wire(flavour, 0))
 
     _run(main)
 
@@ -217,14 +217,14 @@ def test_mission_too_large_for_the_autopilot_is_refused() -> None:
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_set_current_moves_the_aircraft_on(flavour: str) -> None:
+def test_set_current_moves_the_aircraft_on(flavour: Flavour) -> None:
     async def main() -> None:
         async with (
             SimAutopilot(_config(flavour)) as ap,
             MavsdkMissionAdapter(ap.mavsdk_url(), settings=_settings()) as adapter,
         ):
             await adapter.set_current(2)
-            assert ap.current_seq == wire_seq(2, flavour)  # type: ignore[arg-type]
+            assert ap.current_seq == wire_seq(2, flavour)
             assert await adapter.current_index() == 2
             with pytest.raises(MissionError):
                 await adapter.set_current(7)
@@ -322,7 +322,7 @@ def _distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_current_item_may_be_the_speed_item_before_the_first_leg(flavour: str) -> None:
+def test_current_item_may_be_the_speed_item_before_the_first_leg(flavour: Flavour) -> None:
     async def main() -> None:
         async with (
             SimAutopilot(_config(flavour, time_scale=5.0)) as ap,
@@ -333,9 +333,9 @@ def test_current_item_may_be_the_speed_item_before_the_first_leg(flavour: str) -
             report = await adapter.upload(new, current_index=0)
             # The autopilot runs the DO_CHANGE_SPEED and flies on to the waypoint after it
             # (ArduPilot once the MISSION_SET_CURRENT lands).
-            nav = wire_seq(1, flavour)  # type: ignore[arg-type]
+            nav = wire_seq(1, flavour)
             await _until(lambda: ap.current_seq == nav, 2.0, "the waypoint after the speed item")
-            assert report.current_seq == wire_seq(0, flavour)  # type: ignore[arg-type]
+            assert report.current_seq == wire_seq(0, flavour)
             await _until(lambda: ap.state.airspeed_mps > 29.9, 5.0, "30 m/s")
 
     _run(main)
@@ -395,7 +395,7 @@ def test_mavsdk_and_a_pymavlink_link_share_the_autopilot(ports: str) -> None:
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_flavour_detected_while_another_component_of_the_system_heartbeats(
-    flavour: str,
+    flavour: Flavour,
 ) -> None:
     """MAVSDK alone reports GENERIC when the daemon's own link (same system id, another
     component) is heard first; the adapter then reads the autopilot's HEARTBEAT."""

@@ -11,6 +11,7 @@ import pytest
 from sepassured.errors import MissionError
 from sepassured.mission import MissionUploader, from_mavsdk_item, to_mavsdk_item
 from sepassured.model.missions import (
+    Flavour,
     MavCmd,
     MavFrame,
     Mission,
@@ -57,19 +58,19 @@ def test_waypoint_items_are_global_int_amsl_with_speed_items_only_on_change() ->
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_wire_view_has_exactly_one_current_item_and_round_trips(flavour: str) -> None:
+def test_wire_view_has_exactly_one_current_item_and_round_trips(flavour: Flavour) -> None:
     home = MissionItem(seq=0, command=16, frame=0, lat_deg=47.0, lon_deg=8.0, alt_m=400.0)
     mission = Mission.of(waypoint_items(_wps()), home=home if flavour == "ardupilot" else None)
-    wire = mission.to_wire(flavour, 2)  # type: ignore[arg-type]
+    wire = mission.to_wire(flavour, 2)
     assert [i.seq for i in wire] == list(range(len(wire)))
     assert sum(i.current for i in wire) == 1
     cur = next(i for i in wire if i.current)
-    assert cur.seq == wire_seq(2, flavour)  # type: ignore[arg-type]
-    assert neutral_index(cur.seq, flavour) == 2  # type: ignore[arg-type]
+    assert cur.seq == wire_seq(2, flavour)
+    assert neutral_index(cur.seq, flavour) == 2
     if flavour == "ardupilot":
         assert len(wire) == len(mission.items) + 1 and wire[0].alt_m == 400.0
         assert neutral_index(0, flavour) is None
-    back = Mission.from_wire(wire, flavour)  # type: ignore[arg-type]
+    back = Mission.from_wire(wire, flavour)
     assert back.items == mission.items
     assert back.home == mission.home
 

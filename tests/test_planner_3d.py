@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +15,14 @@ from oracle import plan_min_ratio
 
 from sepassured import separation
 from sepassured.encounters import random_request
-from sepassured.model.plan import IntruderState, Plan, PlannerSettings, PlanRequest, Separation
+from sepassured.model.plan import (
+    IntruderState,
+    Plan,
+    PlannerSettings,
+    PlanRequest,
+    Separation,
+    ThreeD,
+)
 from sepassured.planner import core, plan
 from sepassured.planner.heuristics import NINE
 from sepassured.scenario import bundled_scenario_path, load_scenario
@@ -25,7 +34,9 @@ LENGTH_M = 8 * NMI_M
 ALT_M = 1000.0
 
 
-def _request(intruders, three_d="fallback", **kw):
+def _request(
+    intruders: Sequence[IntruderState], three_d: ThreeD = "fallback", **kw: Any
+) -> PlanRequest:
     kw.setdefault("speed_factors", ())  # the nominal speed only, unless a test asks
     return PlanRequest(
         start_m=(0.0, 0.0, ALT_M),
@@ -37,7 +48,7 @@ def _request(intruders, three_d="fallback", **kw):
     )
 
 
-def _crosser_and_climber():
+def _crosser_and_climber() -> tuple[IntruderState, IntruderState]:
     """A: a fast level crosser at the ownship's altitude (a sideways pass cannot stay on
     one side of it); B: a climber on the ownship's course and speed, 600 m to the right,
     through the ownship's altitude at 2,000 ft/min (no 8-degree climb or descent stays
@@ -46,21 +57,25 @@ def _crosser_and_climber():
     v_a = np.array([80.0, 0.0, 0.0])
     v_b = np.array([0.0, SPEED_MPS, 2000 * FPM_MPS])
     a = IntruderState(
-        id="A", position_m=tuple(np.array([0, SPEED_MPS * t, ALT_M]) - v_a * t), velocity_mps=v_a
+        id="A",
+        position_m=tuple(np.array([0, SPEED_MPS * t, ALT_M]) - v_a * t),
+        velocity_mps=tuple(v_a),
     )
     b = IntruderState(
-        id="B", position_m=tuple(np.array([600, SPEED_MPS * t, ALT_M]) - v_b * t), velocity_mps=v_b
+        id="B",
+        position_m=tuple(np.array([600, SPEED_MPS * t, ALT_M]) - v_b * t),
+        velocity_mps=tuple(v_b),
     )
     return a, b
 
 
-def test_a_3d_candidate_solves_what_no_single_axis_can():
+def test_a_3d_candidate_solves_what_no_single_axis_can() -> None:
     a, b = _crosser_and_climber()
     assert plan(_request([a, b], three_d="off")).status == "infeasible"
     req = _request([a, b])
     result = plan(req)
     assert result.ok, result.reason
-    assert result.chosen.startswith("3d-")
+    assert result.chosen is not None and result.chosen.startswith("3d-")
     sides = dict(result.sides)
     assert sides["A"] in ("above", "below") and sides["B"] in ("left", "right")
     assert separation.check(result.nodes, req.intruders, req.separation).safe
@@ -73,7 +88,7 @@ def test_a_3d_candidate_solves_what_no_single_axis_can():
     assert max(abs(n.x_m) for n in result.nodes) > 100
 
 
-def test_fallback_leaves_the_paper_scenarios_alone():
+def test_fallback_leaves_the_paper_scenarios_alone() -> None:
     for name in ("paper_table1", "paper_table3"):
         req = load_scenario(bundled_scenario_path(name)).to_request()
         assert req.settings.three_d == "fallback"
@@ -82,7 +97,7 @@ def test_fallback_leaves_the_paper_scenarios_alone():
         assert not any(c.axis == "3d" for c in result.candidates)
 
 
-def test_off_and_always():
+def test_off_and_always() -> None:
     a, _ = _crosser_and_climber()
     assert not any(c.axis == "3d" for c in plan(_request([a], three_d="off")).candidates)
     always = plan(_request([a], three_d="always"))
@@ -94,7 +109,7 @@ def test_off_and_always():
         PlannerSettings(three_d="sometimes")  # type: ignore[arg-type]
 
 
-def _assert_flyable(result, req):
+def _assert_flyable(result: Plan, req: PlanRequest) -> None:
     s = req.settings
     speeds = np.array(result.leg_speeds_mps) / req.speed_mps
     assert np.all(speeds <= 1 + s.speed_tolerance + 1e-9), speeds.max()
@@ -106,7 +121,7 @@ def _assert_flyable(result, req):
 
 
 @given(st.integers(0, 10_000), st.integers(2, 16), st.booleans())
-def test_every_3d_candidate_is_safe_and_flyable(seed, count, buffers):
+def test_every_3d_candidate_is_safe_and_flyable(seed: int, count: int, buffers: bool) -> None:
     """Not only the chosen plan: every 3-D candidate the QP solves is checked, so a
     missing row (a band, a window) cannot hide behind a safe 1-D path."""
     rng = np.random.default_rng(seed)
@@ -137,7 +152,7 @@ def test_every_3d_candidate_is_safe_and_flyable(seed, count, buffers):
 
 
 @pytest.mark.parametrize("seed", [345, 386, 387, 389])
-def test_band_rows_keep_the_other_axis_clear(seed):
+def test_band_rows_keep_the_other_axis_clear(seed: int) -> None:
     """Encounters in which a 3-D candidate solved without its band rows loses separation
     (found by search): with them, every solved candidate is safe."""
     rng = np.random.default_rng(seed)
@@ -149,14 +164,16 @@ def test_band_rows_keep_the_other_axis_clear(seed):
         assert separation.check(nodes, req.intruders, req.separation).safe
 
 
-def test_other_speeds_when_the_end_is_taken():
+def test_other_speeds_when_the_end_is_taken() -> None:
     """An intruder overtaking on the ownship's own track reaches the end waypoint just as
     the ownship would: at the nominal speed every candidate is infeasible (the end node
     is inside its volume); 20 % faster, the ownship is there first and flies straight."""
     duration = LENGTH_M / SPEED_MPS
     v = np.array([0.0, 20.0, 0.0])
     late = IntruderState(
-        id="O", position_m=tuple(np.array([0.0, LENGTH_M, ALT_M]) - v * duration), velocity_mps=v
+        id="O",
+        position_m=tuple(np.array([0.0, LENGTH_M, ALT_M]) - v * duration),
+        velocity_mps=tuple(v),
     )
     nominal = plan(_request([late]))
     assert not nominal.ok and "inside the separation volume of the end node" in nominal.reason
@@ -165,7 +182,7 @@ def test_other_speeds_when_the_end_is_taken():
     )
     result = plan(req)
     assert result.ok, result.reason
-    assert result.chosen.endswith("@1.2x")
+    assert result.chosen is not None and result.chosen.endswith("@1.2x")
     speeds = np.array(result.leg_speeds_mps)
     assert np.all(speeds >= 1.2 * SPEED_MPS - 1e-9) and np.all(speeds <= 1.32 * SPEED_MPS + 1e-9)
     assert result.nodes[-1].t_s == pytest.approx(duration / 1.2)
@@ -176,11 +193,11 @@ def test_other_speeds_when_the_end_is_taken():
     assert "vertical-above@0.8x" in names and "vertical-above" in names
 
 
-def test_the_margin_ladder_plans_wide_when_it_can():
+def test_the_margin_ladder_plans_wide_when_it_can() -> None:
     a, _ = _crosser_and_climber()
     req = replace(_request([a]), settings=replace(_request([]).settings, margins=(1.3,)))
     result = plan(req)
-    assert result.ok and result.chosen.endswith("*1.3")
+    assert result.ok and result.chosen is not None and result.chosen.endswith("*1.3")
     report = separation.check(result.nodes, req.intruders, req.separation)
     assert report.min_ratio >= 1.3 - 1e-6
     # an intruder 1.1 R_v above the end: the wide volume holds the end node, the bare one not
@@ -188,13 +205,14 @@ def test_the_margin_ladder_plans_wide_when_it_can():
         id="H", position_m=(0.0, LENGTH_M, ALT_M + 1.1 * SEP.vertical_m), velocity_mps=(0, 0, 0)
     )
     result = plan(replace(req, intruders=(a, high)))
-    assert result.ok and not result.chosen.endswith("*1.3"), result.chosen
+    assert result.ok and result.chosen is not None
+    assert not result.chosen.endswith("*1.3"), result.chosen
     assert any(c.heuristic.endswith("*1.3") for c in result.candidates)
     with pytest.raises(ValueError, match=r"planner\.margins\[0\]: expected a number > 1"):
         PlannerSettings(margins=(0.9,))
 
 
-def test_relaxed_minima_only_when_nothing_buffered_is_safe():
+def test_relaxed_minima_only_when_nothing_buffered_is_safe() -> None:
     """The guardian's order: every stage against the buffered volumes (the nine, 3-D,
     other speeds), and only then against the bare minima."""
     a, b = _crosser_and_climber()
@@ -202,7 +220,8 @@ def test_relaxed_minima_only_when_nothing_buffered_is_safe():
     buffered = _request([replace(i, pos_sigma_h_m=1000.0) for i in (a, b)], speed_factors=(0.8,))
     bare = replace(buffered, intruders=(a, b), settings=replace(buffered.settings, sigma_k=0.0))
     result = plan(buffered, relaxed=bare, relaxed_label="bare")
-    assert result.ok and result.chosen.startswith("3d-") and result.chosen.endswith("~bare")
+    assert result.ok and result.chosen is not None
+    assert result.chosen.startswith("3d-") and result.chosen.endswith("~bare")
     names = [c.heuristic for c in result.candidates]
     assert names[:9] == [n for n, _ in NINE]
     first_bare = next(k for k, n in enumerate(names) if n.endswith("~bare"))
@@ -214,7 +233,9 @@ def test_relaxed_minima_only_when_nothing_buffered_is_safe():
     # past it: every buffered stage fails, and the bare nine find a path
     v = np.array([0.0, -40.0, 0.0])
     head_on = IntruderState(
-        id="H", position_m=tuple(np.array([0, SPEED_MPS * 300, ALT_M]) - v * 300), velocity_mps=v
+        id="H",
+        position_m=tuple(np.array([0, SPEED_MPS * 300, ALT_M]) - v * 300),
+        velocity_mps=tuple(v),
     )
     wide = replace(head_on, pos_sigma_h_m=1500.0, pos_sigma_v_m=400.0)
     easy = plan(

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from sepassured.encounters import random_request
+from sepassured.model.plan import PlanRequest
 from sepassured.planner import core, qp
 from sepassured.planner.reference import solve_cvxpy
 from sepassured.scenario import bundled_scenario_path, load_scenario
@@ -14,7 +18,7 @@ OBJECTIVE_RTOL = 1e-5
 NODE_TOL_M = 0.05  # both solvers' tolerances are far below this
 
 
-def _requests():
+def _requests() -> Iterator[tuple[str, PlanRequest]]:
     for name in ("paper_table1", "paper_table3"):
         yield name, load_scenario(bundled_scenario_path(name)).to_request()
     rng = np.random.default_rng(7)
@@ -22,14 +26,14 @@ def _requests():
         yield f"random-{k}", random_request(rng, int(rng.integers(1, 12)))
 
 
-def _objective(values):
+def _objective(values: npt.NDArray[np.float64]) -> float:
     return float(np.sum(np.diff(values) ** 2))
 
 
 @pytest.mark.parametrize(
     ("name", "req"), list(_requests()), ids=lambda v: v if isinstance(v, str) else ""
 )
-def test_piqp_matches_cvxpy(name, req):
+def test_piqp_matches_cvxpy(name: str, req: PlanRequest) -> None:
     shared = core.setup(req)
     problems = shared.problems
     compared = 0
@@ -45,7 +49,7 @@ def test_piqp_matches_cvxpy(name, req):
     assert compared >= 1
 
 
-def test_scalar_cvxpy_formulation_is_the_same_problem():
+def test_scalar_cvxpy_formulation_is_the_same_problem() -> None:
     """The benchmark's per-constraint CVXPY route states the very same QP."""
     from sepassured.planner.reference import solve_cvxpy_scalar
 

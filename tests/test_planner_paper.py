@@ -12,6 +12,7 @@ import pytest
 from oracle import plan_min_ratio
 
 from sepassured import separation
+from sepassured.model.plan import Plan, PlanRequest
 from sepassured.planner import plan
 from sepassured.scenario import bundled_scenario_path, load_scenario
 from sepassured.units import FT_M
@@ -24,20 +25,27 @@ REGEN_HINT = (
 )
 LENGTH_TOL_FT = 1.0
 
+Case = tuple[str, PlanRequest, Plan]
+"""A paper scenario: its name, its request and the plan."""
+
 
 @pytest.fixture(scope="module", params=["paper_table1", "paper_table3"])
-def case(request):
-    scenario = load_scenario(bundled_scenario_path(request.param))
-    req = scenario.to_request()
-    return request.param, req, plan(req)
+def case(request: pytest.FixtureRequest) -> Case:
+    name: str = request.param
+    req = load_scenario(bundled_scenario_path(name)).to_request()
+    return name, req, plan(req)
 
 
-def test_golden(case):
+def test_golden(case: Case) -> None:
     name, _req, result = case
     got = {
         "status": result.status,
         "chosen": result.chosen,
-        "path_length_ft": round(result.path_length_m / FT_M, 2) if result.ok else None,
+        "path_length_ft": (
+            round(result.path_length_m / FT_M, 2)
+            if result.ok and result.path_length_m is not None
+            else None
+        ),
         "candidates": {c.heuristic: c.status for c in result.candidates},
     }
     path = GOLDEN / f"{name}.json"
@@ -51,20 +59,21 @@ def test_golden(case):
         assert abs(got["path_length_ft"] - want["path_length_ft"]) <= LENGTH_TOL_FT, REGEN_HINT
 
 
-def test_table1_meets_targets():
+def test_table1_meets_targets() -> None:
     req = load_scenario(bundled_scenario_path("paper_table1")).to_request()
     result = plan(req)
-    assert result.ok
+    assert result.ok and result.chosen is not None and result.path_length_m is not None
     assert result.chosen.startswith("vertical")  # the paper also found a vertical path
     assert result.path_length_m / FT_M <= 91_300  # the paper: 94,412 ft; straight: 91,141
     assert len(result.nodes) == 80
 
 
-def test_every_ok_plan_is_safe_at_every_instant(case):
+def test_every_ok_plan_is_safe_at_every_instant(case: Case) -> None:
     _name, req, result = case
     assert result.ok
     ratio, t, j = plan_min_ratio(result, req)
-    assert ratio >= 1.0, f"oracle: loss of separation with {req.intruders[j].id} at t={t}"
+    worst = None if j is None else req.intruders[j].id
+    assert ratio >= 1.0, f"oracle: loss of separation with {worst} at t={t}"
     report = separation.check(result.nodes, req.intruders, req.separation)
     assert report.safe and report.min_ratio >= 1.0
     # the analytic minimum and the sampled one agree (the sampled is never lower)
@@ -72,7 +81,7 @@ def test_every_ok_plan_is_safe_at_every_instant(case):
     assert ratio - report.min_ratio < 1e-3
 
 
-def test_node_times_are_what_the_aircraft_flies(case):
+def test_node_times_are_what_the_aircraft_flies(case: Case) -> None:
     _name, req, result = case
     speeds = result.leg_speeds_mps
     assert len(speeds) == len(result.nodes) - 1
@@ -83,7 +92,7 @@ def test_node_times_are_what_the_aircraft_flies(case):
     assert all(b > a for a, b in itertools.pairwise(times))
 
 
-def test_angle_limits_hold(case):
+def test_angle_limits_hold(case: Case) -> None:
     _name, req, result = case
     s = req.settings
     for a, b in zip(result.nodes, result.nodes[1:], strict=False):

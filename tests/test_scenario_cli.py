@@ -7,7 +7,9 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -19,17 +21,22 @@ from sepassured.scenario import bundled_scenario_path
 TABLE1 = bundled_scenario_path("paper_table1")
 
 
-def _base() -> dict:
-    return yaml.safe_load(TABLE1.read_text())
+Doc = dict[str, Any]
+"""A scenario file as YAML loads it."""
 
 
-def _write(tmp_path: Path, doc: dict | str, name="s.yaml") -> Path:
+def _base() -> Doc:
+    doc: Doc = yaml.safe_load(TABLE1.read_text())
+    return doc
+
+
+def _write(tmp_path: Path, doc: Doc | str, name: str = "s.yaml") -> Path:
     p = tmp_path / name
     p.write_text(doc if isinstance(doc, str) else yaml.safe_dump(doc))
     return p
 
 
-def test_plan_json_contract_and_safety(tmp_path, capsys):
+def test_plan_json_contract_and_safety(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "plan.json"
     png = tmp_path / "plan.png"
     assert main(["plan", str(TABLE1), "--json", str(out), "--plot", str(png)]) == 0
@@ -88,7 +95,7 @@ def test_plan_json_contract_and_safety(tmp_path, capsys):
     assert "vertical-gap-above" in capsys.readouterr().out
 
 
-def test_rotated_scenario_frame_round_trips(tmp_path):
+def test_rotated_scenario_frame_round_trips(tmp_path: Path) -> None:
     """A file whose path does not lie on +y is planned in the path frame and reported
     back in its own frame."""
     doc = _base()
@@ -117,7 +124,9 @@ def test_rotated_scenario_frame_round_trips(tmp_path):
     assert got["nodes"][-1]["x"] == pytest.approx(doc["ownship"]["end"][0], abs=0.01)
 
 
-def test_infeasible_exit_code_and_reason(tmp_path, capsys):
+def test_infeasible_exit_code_and_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     doc = _base()
     doc["intruders"].append({"id": "Z", "position": [0, 91141, 8200], "velocity": [0, 0, 0]})
     out = tmp_path / "p.json"
@@ -128,7 +137,7 @@ def test_infeasible_exit_code_and_reason(tmp_path, capsys):
     assert all(c["reason"] for c in got["candidates"])
 
 
-BAD = [
+BAD: list[tuple[Callable[[Doc], object], str]] = [
     (lambda d: d.pop("ownship"), "ownship: missing"),
     (lambda d: d.__setitem__("wind", 3), "wind: unknown key"),
     (lambda d: d["planner"].__setitem__("node", 3), "planner.node: unknown key"),
@@ -175,7 +184,12 @@ BAD = [
 
 
 @pytest.mark.parametrize(("mutate", "message"), BAD, ids=[m for _, m in BAD])
-def test_bad_scenarios_exit_2_naming_file_key_and_problem(tmp_path, capsys, mutate, message):
+def test_bad_scenarios_exit_2_naming_file_key_and_problem(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    mutate: Callable[[Doc], object],
+    message: str,
+) -> None:
     doc = _base()
     mutate(doc)
     path = _write(tmp_path, doc, "bad.yaml")
@@ -184,7 +198,7 @@ def test_bad_scenarios_exit_2_naming_file_key_and_problem(tmp_path, capsys, muta
     assert str(path) in err and message in err, err
 
 
-def test_unreadable_and_malformed_files(tmp_path, capsys):
+def test_unreadable_and_malformed_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plan", str(tmp_path / "missing.yaml")]) == 2
     assert "missing.yaml: no such file" in capsys.readouterr().err
     path = _write(tmp_path, "name: [unclosed\n", "broken.yaml")
@@ -192,7 +206,7 @@ def test_unreadable_and_malformed_files(tmp_path, capsys):
     assert "broken.yaml: not valid YAML: line 2 column 1" in capsys.readouterr().err
 
 
-def test_duplicate_keys_are_refused(tmp_path, capsys):
+def test_duplicate_keys_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """yaml.safe_load keeps the last of two keys silently; a scenario refuses them."""
     text = TABLE1.read_text().replace("  nodes: 80", "  nodes: 80\n  nodes: 40")
     path = _write(tmp_path, text, "twice.yaml")
@@ -202,7 +216,7 @@ def test_duplicate_keys_are_refused(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("levels", [1000, 5000, 100_000])
-def test_deeply_nested_scenario_is_one_line_exit_2(tmp_path, levels):
+def test_deeply_nested_scenario_is_one_line_exit_2(tmp_path: Path, levels: int) -> None:
     """Over the real CLI: no RecursionError traceback, no crash of libyaml's composer."""
     path = _write(tmp_path, "name: " + "[" * levels + "]" * levels + "\n", "deep.yaml")
     proc = subprocess.run(
@@ -216,7 +230,7 @@ def test_deeply_nested_scenario_is_one_line_exit_2(tmp_path, levels):
     )
 
 
-def test_console_script_runs():
+def test_console_script_runs() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "sepassured", "plan", "paper_table3"],
         capture_output=True,
@@ -227,7 +241,7 @@ def test_console_script_runs():
     assert "paper-table3: ok" in proc.stdout
 
 
-def test_a_closed_pipe_ends_quietly():
+def test_a_closed_pipe_ends_quietly() -> None:
     """`sepassured plan SCENARIO | head -3` ended in a BrokenPipeError traceback."""
     with subprocess.Popen(
         [sys.executable, "-m", "sepassured", "plan", "paper_table1"],
@@ -242,7 +256,7 @@ def test_a_closed_pipe_ends_quietly():
     assert proc.returncode == 141  # as a shell reports a process SIGPIPE stopped
 
 
-def test_only_the_named_command_is_imported():
+def test_only_the_named_command_is_imported() -> None:
     code = (
         "import sys, contextlib, io\n"
         "from sepassured.cli import main\n"

@@ -13,11 +13,11 @@ from sepassured.model.plan import IntruderState, Node, Separation
 SEP = Separation(horizontal_m=1000.0, vertical_m=150.0)
 
 
-def _line(t1, y1, z=0.0):
+def _line(t1: float, y1: float, z: float = 0.0) -> tuple[Node, Node]:
     return (Node(t_s=0.0, x_m=0.0, y_m=0.0, z_m=z), Node(t_s=t1, x_m=0.0, y_m=y1, z_m=z))
 
 
-def test_head_on_loss_lasts_two_radii_over_closing_speed():
+def test_head_on_loss_lasts_two_radii_over_closing_speed() -> None:
     nodes = _line(100.0, 2000.0)  # 20 m/s
     head_on = IntruderState(id="H", position_m=(0.0, 4000.0, 50.0), velocity_mps=(0, -30, 0))
     report = separation.check(nodes, [head_on], SEP)
@@ -28,17 +28,17 @@ def test_head_on_loss_lasts_two_radii_over_closing_speed():
     assert report.los_seconds == pytest.approx(40.0)
     assert report.min_ratio == pytest.approx(50 / 150, rel=1e-6)
     # the ratio is flat at 1/3 while dh / 1000 <= 1/3: from t = 73.3 s to 86.7 s
-    assert 73.3 <= report.worst_time_s <= 86.7
+    assert report.worst_time_s is not None and 73.3 <= report.worst_time_s <= 86.7
 
 
-def test_vertical_separation_alone_is_enough():
+def test_vertical_separation_alone_is_enough() -> None:
     nodes = _line(100.0, 2000.0)
     above = IntruderState(id="A", position_m=(0.0, 1000.0, 150.0), velocity_mps=(0, 0, 0))
     report = separation.check(nodes, [above], SEP)
     assert report.safe and report.min_ratio == pytest.approx(1.0)
 
 
-def test_until_cuts_the_check():
+def test_until_cuts_the_check() -> None:
     nodes = _line(100.0, 2000.0)
     late = IntruderState(id="L", position_m=(0.0, 1900.0, 0.0), velocity_mps=(0, 0, 0))
     assert not separation.check(nodes, [late], SEP).safe
@@ -60,7 +60,10 @@ def test_until_cuts_the_check():
         max_size=4,
     ),
 )
-def test_agrees_with_dense_sampling(path, intruders):
+def test_agrees_with_dense_sampling(
+    path: list[tuple[float, float]],
+    intruders: list[tuple[float, float, float, float, float, float]],
+) -> None:
     nodes = [Node(t_s=40.0 * k, x_m=x, y_m=600.0 * k, z_m=z) for k, (x, z) in enumerate(path)]
     intr = [
         IntruderState(id=str(j), position_m=v[:3], velocity_mps=v[3:])

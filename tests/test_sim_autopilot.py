@@ -13,7 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sepassured.errors import InputError
-from sepassured.model.missions import Mission, Waypoint, waypoint_items
+from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items
 from sepassured.sim.autopilot import (
     FlightMode,
     SimAutopilot,
@@ -80,15 +80,15 @@ async def _client(port: int, *, sysid: int = 255, hello: bool = True) -> Client:
     return client
 
 
-def _mission(flavour: str) -> tuple[Any, ...]:
+def _mission(flavour: Flavour) -> tuple[Any, ...]:
     wps = [
         Waypoint(lat_deg=47.005, lon_deg=8.0, alt_msl_m=450.0),
         Waypoint(lat_deg=47.005, lon_deg=8.006, alt_msl_m=450.0),
     ]
-    return Mission.of(waypoint_items(wps)).to_wire(flavour, 0)  # type: ignore[arg-type]
+    return Mission.of(waypoint_items(wps)).to_wire(flavour, 0)
 
 
-def _cfg(flavour: str, **kw: Any) -> SimAutopilotConfig:
+def _cfg(flavour: Flavour, **kw: Any) -> SimAutopilotConfig:
     base: dict[str, Any] = {
         "flavour": flavour,
         "home_lat_deg": HOME[0],
@@ -105,7 +105,7 @@ def _run(coro: Callable[[], Awaitable[None]]) -> None:
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_telemetry_streams_at_realistic_rates_in_the_flavours_format(flavour: str) -> None:
+def test_telemetry_streams_at_realistic_rates_in_the_flavours_format(flavour: Flavour) -> None:
     async def main() -> None:
         cfg = _cfg(flavour, airborne=True, start_alt_msl_m=450.0, mode=FlightMode.AUTO)
         async with SimAutopilot(cfg) as ap:
@@ -116,8 +116,8 @@ def test_telemetry_streams_at_realistic_rates_in_the_flavours_format(flavour: st
             assert hb[-1].type == 1  # MAV_TYPE_FIXED_WING
             assert hb[-1].autopilot == (3 if flavour == "ardupilot" else 12)
             assert hb[-1].base_mode & 128  # armed
-            assert hb[-1].custom_mode == custom_mode(flavour, FlightMode.AUTO)  # type: ignore[arg-type]
-            assert mode_from_custom(flavour, hb[-1].custom_mode) is FlightMode.AUTO  # type: ignore[arg-type]
+            assert hb[-1].custom_mode == custom_mode(flavour, FlightMode.AUTO)
+            assert mode_from_custom(flavour, hb[-1].custom_mode) is FlightMode.AUTO
             assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in hb)
             pos = c.of("GLOBAL_POSITION_INT")
             assert 14 <= len(pos) <= 24  # 10 Hz (a loaded machine may lose a few ticks)
@@ -145,7 +145,7 @@ def test_telemetry_streams_at_realistic_rates_in_the_flavours_format(flavour: st
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_arm_mode_and_mission_start_fly_the_mission_from_the_ground(flavour: str) -> None:
+def test_arm_mode_and_mission_start_fly_the_mission_from_the_ground(flavour: Flavour) -> None:
     async def main() -> None:
         cfg = _cfg(flavour, time_scale=30.0)
         async with SimAutopilot(cfg) as ap:
@@ -196,7 +196,7 @@ def test_arm_mode_and_mission_start_fly_the_mission_from_the_ground(flavour: str
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_injected_adsb_is_restreamed_to_the_clients(flavour: str) -> None:
+def test_injected_adsb_is_restreamed_to_the_clients(flavour: Flavour) -> None:
     async def main() -> None:
         listen = [("127.0.0.1", 0), ("127.0.0.1", 0)]  # telemetry, ADS-B in
         async with SimAutopilot(_cfg(flavour), listen=listen) as ap:
@@ -343,7 +343,7 @@ def test_config_and_input_errors_are_clear() -> None:
         ("px4", "4.7", "FW_T_SINK_R_SP", 2.0),
     ],
 )
-def test_parameters_are_served_by_name(flavour: str, names: str, name: str, value: int) -> None:
+def test_parameters_are_served_by_name(flavour: Flavour, names: str, name: str, value: int) -> None:
     async def main() -> None:
         async with SimAutopilot(_cfg(flavour, arduplane_params=names)) as ap:
             c = await _client(ap.ports[0])

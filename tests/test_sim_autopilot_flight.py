@@ -44,7 +44,7 @@ def _north(metres: float) -> float:
     return HOME[0] + metres / M_PER_DEG_LAT
 
 
-def _config(flavour: str, **kw: Any) -> SimAutopilotConfig:
+def _config(flavour: Flavour, **kw: Any) -> SimAutopilotConfig:
     base: dict[str, Any] = {
         "flavour": flavour,
         "home_lat_deg": HOME[0],
@@ -81,17 +81,17 @@ def _alt_at(track: list[SimState], north_m: float) -> float:
     )
 
 
-def _far_leg(flavour: str) -> tuple[MissionItem, ...]:
+def _far_leg(flavour: Flavour) -> tuple[MissionItem, ...]:
     return Mission.of(
         waypoint_items([Waypoint(lat_deg=_north(30_000.0), lon_deg=HOME[1], alt_msl_m=500.0)])
     ).to_wire(
-        flavour,  # type: ignore[arg-type]
+        flavour,
         0,
     )
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_after_an_upload_px4_captures_the_altitude_and_arduplane_slopes(flavour: str) -> None:
+def test_after_an_upload_px4_captures_the_altitude_and_arduplane_slopes(flavour: Flavour) -> None:
     settings = MissionAdapterSettings(connect_timeout_s=10.0, call_timeout_s=10.0, retries=1)
 
     async def main() -> None:
@@ -168,7 +168,7 @@ async def _airspeed_on(ap: SimAutopilot, seq: int) -> float:
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_speed_items_as_each_autopilot_reads_them(flavour: str) -> None:
+def test_speed_items_as_each_autopilot_reads_them(flavour: Flavour) -> None:
     # Legs of 1.5 km (60 s at 25 m/s) after each speed item.
     legs = [
         _speed(SPEED_TYPE_AIRSPEED, 30.0),
@@ -212,7 +212,7 @@ def test_speed_items_as_each_autopilot_reads_them(flavour: str) -> None:
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_wind_ground_speed_and_the_wind_estimate_on_the_wire(flavour: str) -> None:
+def test_wind_ground_speed_and_the_wind_estimate_on_the_wire(flavour: Flavour) -> None:
     wind = wind_from(8.0, 270.0)  # 8 m/s from the west, across a northbound leg
 
     async def main() -> None:
@@ -247,7 +247,7 @@ def test_wind_ground_speed_and_the_wind_estimate_on_the_wire(flavour: str) -> No
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_reboot_silences_the_link_and_comes_back_with_the_stored_mission(flavour: str) -> None:
+def test_reboot_silences_the_link_and_comes_back_with_the_stored_mission(flavour: Flavour) -> None:
     async def main() -> None:
         cfg = _config(flavour, mission=_far_leg(flavour), time_scale=4.0)
         async with SimAutopilot(cfg) as ap:
@@ -337,7 +337,7 @@ def test_arduplane_flies_its_loaded_item_while_an_upload_rewrites_the_mission() 
 
 
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
-def test_do_change_speed_command(flavour: str) -> None:
+def test_do_change_speed_command(flavour: Flavour) -> None:
     async def main() -> None:
         async with SimAutopilot(_config(flavour, mission=_far_leg(flavour), time_scale=20.0)) as ap:
             c = await _client(ap.ports[0])

@@ -14,7 +14,7 @@ import pytest
 from test_sim_autopilot_flight import _config as flight_config
 
 from sepassured.mission import MavsdkMissionAdapter, MissionAdapterSettings, to_mavsdk_item
-from sepassured.model.missions import Mission, Waypoint, waypoint_items
+from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items
 from sepassured.sim.autopilot import SimAutopilot, SimAutopilotConfig
 from sepassured.sim.missionstore import px4_mission_id
 
@@ -34,9 +34,9 @@ def _mission(alt: float = 500.0) -> Mission:
     )
 
 
-def _config(flavour: str, **kw: Any) -> SimAutopilotConfig:
+def _config(flavour: Flavour, **kw: Any) -> SimAutopilotConfig:
     """The flight tests' autopilot, flying the operator's mission, on a 10x clock."""
-    mission = _mission().to_wire(flavour, 0)  # type: ignore[arg-type]
+    mission = _mission().to_wire(flavour, 0)
     return flight_config(flavour, **{"mission": mission, "time_scale": 10.0, **kw})
 
 
@@ -90,7 +90,9 @@ CRUISE = {"ardupilot": "AIRSPEED_CRUISE", "px4": "FW_AIRSPD_TRIM"}
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_mavsdk_param_plugin_reads_the_airframe_and_a_set_changes_the_flight(flavour: str) -> None:
+def test_mavsdk_param_plugin_reads_the_airframe_and_a_set_changes_the_flight(
+    flavour: Flavour,
+) -> None:
     from mavsdk.plugins.param import Param
 
     async def main() -> None:
@@ -119,7 +121,7 @@ def test_mavsdk_param_plugin_reads_the_airframe_and_a_set_changes_the_flight(fla
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_mission_opaque_ids_as_each_autopilot_sends_them(flavour: str) -> None:
+def test_mission_opaque_ids_as_each_autopilot_sends_them(flavour: Flavour) -> None:
     from mavsdk.plugins.mavlink_direct import MavlinkDirect
     from mavsdk.plugins.mission_raw import MissionRaw
 
@@ -138,7 +140,7 @@ def test_mission_opaque_ids_as_each_autopilot_sends_them(flavour: str) -> None:
 
             handles = [direct.subscribe_message(name, keep) for name in seen]
             try:
-                wire = _mission(alt=650.0).to_wire(flavour, 0)  # type: ignore[arg-type]
+                wire = _mission(alt=650.0).to_wire(flavour, 0)
                 await _blocking(raw.upload_mission, [to_mavsdk_item(it) for it in wire])
                 downloaded = await _blocking(raw.download_mission)
                 assert len(downloaded) == len(wire)

@@ -7,12 +7,13 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sepassured.model.missions import Flavour
 from sepassured.sim.apconfig import SimAutopilotConfig
-from sepassured.sim.params import ParamStore, param_specs
+from sepassured.sim.params import ArduPlaneNames, ParamStore, param_specs
 
 
-def _store(flavour: str, names: str = "4.7") -> ParamStore:
-    cfg = SimAutopilotConfig(flavour=flavour, arduplane_params=names)  # type: ignore[arg-type]
+def _store(flavour: Flavour, names: ArduPlaneNames = "4.7") -> ParamStore:
+    cfg = SimAutopilotConfig(flavour=flavour, arduplane_params=names)
     return ParamStore(cfg.flavour, param_specs(cfg.flavour, cfg.arduplane_params), cfg.tuning())
 
 
@@ -52,7 +53,7 @@ def test_px4_sends_int32_bits_in_the_float() -> None:
         ("4.4", "LIM_ROLL_CD", 3000.0),
     ],
 )
-def test_arduplane_name_sets(names: str, name: str, value: float) -> None:
+def test_arduplane_name_sets(names: ArduPlaneNames, name: str, value: float) -> None:
     store = _store("ardupilot", names)
     assert store.get(name) == value
     assert store.tuning()["cruise_mps"] == 25.0 and store.tuning()["bank_deg"] == 30.0

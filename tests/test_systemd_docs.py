@@ -16,7 +16,8 @@ def main_conf() -> str:
     blocks = re.findall(r"```ini\n(.*?)```", DOC.read_text(), flags=re.S)
     confs = [b for b in blocks if "/etc/mavlink-router/main.conf" in b]
     assert len(confs) == 1
-    return confs[0]
+    conf: str = confs[0]
+    return conf
 
 
 def test_sample_main_conf_feeds_the_default_endpoints() -> None:

@@ -4,15 +4,18 @@ turn-aware prediction, each against the independent dense-time oracle."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import given, note
 from hypothesis import strategies as st
-from oracle import describe, min_ratio, plan_min_ratio
+from oracle import Array, Motion, describe, min_ratio, plan_min_ratio
 
 from sepassured import separation
+from sepassured.model import Vec3
 from sepassured.model.plan import (
     IntruderState,
     Node,
@@ -22,7 +25,7 @@ from sepassured.model.plan import (
     Trajectory,
 )
 from sepassured.planner import plan
-from sepassured.planner.prediction import arc, predict
+from sepassured.planner.prediction import PredictionMode, arc, predict
 from sepassured.units import FT_M, KT_MPS, NMI_M
 
 SEP = Separation(horizontal_m=4000 * FT_M, vertical_m=500 * FT_M)
@@ -32,7 +35,7 @@ ALT_M = 2000.0
 DURATION_S = LENGTH_M / SPEED_MPS
 
 
-def _request(intruders, **settings):
+def _request(intruders: Sequence[IntruderState], **settings: Any) -> PlanRequest:
     return PlanRequest(
         start_m=(0.0, 0.0, ALT_M),
         end_m=(0.0, LENGTH_M, ALT_M),
@@ -43,7 +46,9 @@ def _request(intruders, **settings):
     )
 
 
-def _flown_turn(p0, v0, turn_dps, turn_s, t_end, dt=0.01):
+def _flown_turn(
+    p0: Vec3, v0: Vec3, turn_dps: float, turn_s: float, t_end: float, dt: float = 0.01
+) -> tuple[Array, Array]:
     """The true motion of a turning aircraft, integrated in small steps (clockwise
     positive), straight after ``turn_s``: an independent reference for the arcs."""
     times = np.arange(0.0, t_end + dt, dt)
@@ -65,14 +70,14 @@ def _flown_turn(p0, v0, turn_dps, turn_s, t_end, dt=0.01):
     return times, out
 
 
-def _along(times, positions):
+def _along(times: Array, positions: Array) -> Motion:
     return lambda t: np.stack([np.interp(t, times, positions[:, c]) for c in range(3)], axis=1)
 
 
 # ----------------------------------------------------------------------------- model
 
 
-def test_trajectory_rejects_bad_knots():
+def test_trajectory_rejects_bad_knots() -> None:
     with pytest.raises(ValueError, match=r"trajectory\.times_s: expected at least 2 knots"):
         Trajectory(times_s=(0.0,), positions_m=((0, 0, 0),))
     with pytest.raises(ValueError, match="increase strictly"):
@@ -82,10 +87,10 @@ def test_trajectory_rejects_bad_knots():
     with pytest.raises(ValueError, match=r"trajectory\.pad_h_m: expected a length >= 0"):
         Trajectory(times_s=(0.0, 1.0), positions_m=((0, 0, 0), (1, 0, 0)), pad_h_m=-1)
     with pytest.raises(ValueError, match=r"trajectory\.positions_m\[1\]: expected 3 numbers"):
-        Trajectory(times_s=(0.0, 1.0), positions_m=((0, 0, 0), (1, 0)))
+        Trajectory(times_s=(0.0, 1.0), positions_m=((0, 0, 0), (1, 0)))  # type: ignore[arg-type]
 
 
-def test_trajectory_extends_straight_beyond_its_knots():
+def test_trajectory_extends_straight_beyond_its_knots() -> None:
     tr = Trajectory(times_s=(10.0, 20.0, 30.0), positions_m=((0, 0, 0), (100, 0, 0), (100, 50, 0)))
     assert tr.position_at(15.0) == pytest.approx((50, 0, 0))
     assert tr.position_at(0.0) == pytest.approx((-100, 0, 0))  # first piece, backwards
@@ -93,7 +98,7 @@ def test_trajectory_extends_straight_beyond_its_knots():
     assert tr.velocity_at(20.0) == pytest.approx((0, 5, 0))  # at a knot: the piece after
 
 
-def test_intruder_state_must_agree_with_its_trajectory():
+def test_intruder_state_must_agree_with_its_trajectory() -> None:
     tr = Trajectory(times_s=(0.0, 10.0), positions_m=((0, 0, 0), (100, 0, 0)))
     ok = IntruderState.following("A", [tr], 5.0)
     assert ok.position_m == pytest.approx((50, 0, 0)) and ok.velocity_mps == pytest.approx(
@@ -111,7 +116,7 @@ def test_intruder_state_must_agree_with_its_trajectory():
 # ----------------------------------------------------------------------------- checker
 
 
-def test_two_knot_trajectory_is_the_constant_velocity_intruder():
+def test_two_knot_trajectory_is_the_constant_velocity_intruder() -> None:
     nodes = (
         Node(t_s=0.0, x_m=0.0, y_m=0.0, z_m=0.0),
         Node(t_s=100.0, x_m=0.0, y_m=2000.0, z_m=0.0),
@@ -127,7 +132,7 @@ def test_two_knot_trajectory_is_the_constant_velocity_intruder():
     assert b.min_ratio == pytest.approx(a.min_ratio, abs=1e-9)
 
 
-def test_pads_widen_the_volume():
+def test_pads_widen_the_volume() -> None:
     nodes = (
         Node(t_s=0.0, x_m=0.0, y_m=0.0, z_m=0.0),
         Node(t_s=100.0, x_m=0.0, y_m=2000.0, z_m=0.0),
@@ -159,10 +164,14 @@ knot = st.tuples(st.floats(-4000, 4000), st.floats(-2000, 6000), st.floats(-300,
     ),
     st.booleans(),
 )
-def test_checker_agrees_with_dense_sampling_on_trajectories(path, hyps, straight_too):
+def test_checker_agrees_with_dense_sampling_on_trajectories(
+    path: list[tuple[float, float]],
+    hyps: list[tuple[list[float], list[Vec3], float, float, float]],
+    straight_too: bool,
+) -> None:
     nodes = [Node(t_s=40.0 * k, x_m=x, y_m=600.0 * k, z_m=z) for k, (x, z) in enumerate(path)]
     sep = Separation(horizontal_m=1000.0, vertical_m=150.0)
-    trajs = []
+    trajs: list[Trajectory] = []
     for gaps, pts, t_first, pad_h, pad_v in hyps:
         times = t_first + np.concatenate([[0.0], np.cumsum(gaps)])
         trajs.append(
@@ -207,7 +216,16 @@ def test_checker_agrees_with_dense_sampling_on_trajectories(path, hyps, straight
 # ----------------------------------------------------------------------------- planner
 
 
-def _wiggle(ident, t_c, miss_x, speed, heading_deg, zig_s, zig_m, vz=0.0):
+def _wiggle(
+    ident: str,
+    t_c: float,
+    miss_x: float,
+    speed: float,
+    heading_deg: float,
+    zig_s: float,
+    zig_m: float,
+    vz: float = 0.0,
+) -> IntruderState:
     """An intruder aimed near the ownship at ``t_c`` that zig-zags sideways every
     ``zig_s`` seconds by ``zig_m``: no constant velocity describes it."""
     h = math.radians(heading_deg)
@@ -235,7 +253,9 @@ def _wiggle(ident, t_c, miss_x, speed, heading_deg, zig_s, zig_m, vz=0.0):
         max_size=8,
     )
 )
-def test_plans_against_trajectories_are_safe_at_every_instant(draws):
+def test_plans_against_trajectories_are_safe_at_every_instant(
+    draws: list[tuple[float, float, float, float, float, float, float]],
+) -> None:
     intruders = [
         _wiggle(f"W{k}", f * DURATION_S, mx * SEP.horizontal_m, v, h, zs, zm, vz)
         for k, (f, mx, v, h, zs, zm, vz) in enumerate(draws)
@@ -249,7 +269,7 @@ def test_plans_against_trajectories_are_safe_at_every_instant(draws):
         assert ratio >= 1.0, (ratio, t, j)
 
 
-def test_clairvoyant_plan_on_a_densely_sampled_track():
+def test_clairvoyant_plan_on_a_densely_sampled_track() -> None:
     """The clairvoyant use: the intruder's whole future sampled at 1 Hz (a turn through
     the ownship's path); the plan is safe against that very track."""
     p0, v0 = (-6000.0, 3000.0, ALT_M), (0.0, 60.0, 0.0)
@@ -267,7 +287,7 @@ def test_clairvoyant_plan_on_a_densely_sampled_track():
 
 
 @pytest.mark.parametrize("turn_dps", [-3.0, -1.0, 0.5, 3.0, 6.0])
-def test_arc_chords_stay_within_their_pad(turn_dps):
+def test_arc_chords_stay_within_their_pad(turn_dps: float) -> None:
     p0, v0 = (100.0, -200.0, ALT_M), (40.0, 50.0, 2.0)
     tr = arc(p0, v0, 0.0, turn_dps, 400.0)
     times, truth = _flown_turn(p0, v0, turn_dps, 180.0 / abs(turn_dps), 400.0)
@@ -278,7 +298,7 @@ def test_arc_chords_stay_within_their_pad(turn_dps):
     assert np.max(np.abs(poly[:, 2] - truth[:, 2])) < 1e-6
 
 
-def _turner():
+def _turner() -> tuple[Vec3, Vec3, float]:
     """Left of the path, flying north at 60 m/s, turning right at 3 deg/s: straight on it
     passes 3 km clear; turning, it crosses the path in front of the ownship."""
     v0 = (0.0, 60.0, 0.0)
@@ -286,7 +306,7 @@ def _turner():
     return p0, v0, 3.0
 
 
-def test_constant_velocity_prediction_misses_the_turn():
+def test_constant_velocity_prediction_misses_the_turn() -> None:
     p0, v0, turn = _turner()
     req = _request([IntruderState(id="T", position_m=p0, velocity_mps=v0)])
     result = plan(req)
@@ -297,7 +317,7 @@ def test_constant_velocity_prediction_misses_the_turn():
 
 
 @pytest.mark.parametrize("mode", ["arc", "envelope"])
-def test_turn_aware_prediction_avoids_the_turn(mode):
+def test_turn_aware_prediction_avoids_the_turn(mode: PredictionMode) -> None:
     p0, v0, turn = _turner()
     straight = IntruderState(id="T", position_m=p0, velocity_mps=v0)
     predicted = predict(straight, turn, DURATION_S, turn_rate_sigma_dps=0.3, mode=mode)
@@ -314,14 +334,14 @@ def test_turn_aware_prediction_avoids_the_turn(mode):
         assert ratio >= 1.0, (trial_turn_s, ratio, t)
 
 
-def test_straight_tracks_are_left_alone():
+def test_straight_tracks_are_left_alone() -> None:
     cv = IntruderState(id="S", position_m=(0, 0, 0), velocity_mps=(10, 0, 0))
     assert predict(cv, 0.05, 600.0) is cv
     flat = arc((0, 0, 0), (10, 0, 0), 0.0, 0.0, 600.0)
     assert flat.times_s == (0.0, 600.0) and flat.pad_h_m == 0.0
 
 
-def test_sigmas_survive_prediction():
+def test_sigmas_survive_prediction() -> None:
     cv = IntruderState(
         id="S",
         position_m=(0, 0, 0),
@@ -334,20 +354,20 @@ def test_sigmas_survive_prediction():
     assert replace(out, trajectories=()).position_m == cv.position_m
 
 
-def _levelling(p0, v0, level_s):
+def _levelling(start: Vec3, velocity: Vec3, level_s: float) -> Motion:
     """A descending aircraft that levels off at ``level_s`` (never: ``inf``)."""
-    p0, v0 = np.array(p0, dtype=float), np.array(v0, dtype=float)
+    p0, v0 = np.array(start, dtype=float), np.array(velocity, dtype=float)
 
-    def at(t):
+    def at(t: Array) -> Array:
         climb_t = np.minimum(t, level_s)
-        out = p0[None, :] + v0[None, :] * t[:, None]
+        out: Array = p0[None, :] + v0[None, :] * t[:, None]
         out[:, 2] = p0[2] + v0[2] * climb_t
         return out
 
     return at
 
 
-def test_level_off_hypothesis_covers_every_level_off_time():
+def test_level_off_hypothesis_covers_every_level_off_time() -> None:
     """Head-on, descending through the ownship's altitude: at constant velocity it is
     far below when they meet, so the straight path looks clear; but it may level off at
     any moment. With the level-off hypothesis the plan is clear of all of them."""
