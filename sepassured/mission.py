@@ -1,6 +1,7 @@
 """Mission adapter: download and upload missions through MAVSDK's MissionRaw (v4 native).
 
-The only module of the daemon that imports ``mavsdk`` (the simulated autopilot in
+With :mod:`sepassured.mavsdkcalls` (its calls, retries and parameter reads), the only
+module of the daemon that imports ``mavsdk`` (the simulated autopilot in
 :mod:`sepassured.sim.autopilot` is the other). Everything it hands out is a
 :mod:`sepassured.model` value in the *neutral* view (``Mission``: ArduPilot's home
 item split off, index 0 the first real item), so callers never deal with flavour
@@ -21,7 +22,8 @@ Upload, as each autopilot wants it
   sends MISSION_SET_CURRENT once too).
 
 MAVSDK is used through its callback API (``*_async`` with the callback bridged into an
-asyncio future), so no thread blocks while the autopilot answers. Every call runs under
+asyncio future, :mod:`sepassured.mavsdkcalls`), so no thread blocks while the autopilot
+answers. Every call runs under
 ``asyncio.timeout`` (a timed-out transfer is cancelled in MAVSDK); timeouts and
 transient MAVSDK results (TIMEOUT, BUSY, PROTOCOL_ERROR, ...) are retried ``retries``
 times with a backoff; a refusal (DENIED, TOO_MANY_MISSION_ITEMS, unsupported, invalid)
@@ -49,7 +51,6 @@ import asyncio
 import contextlib
 import json
 import logging
-import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Protocol
@@ -57,6 +58,13 @@ from typing import Annotated, Any, Protocol
 from sepassured.errors import MissionError
 from sepassured.mavlink.modes import FLAVOUR_OF_AUTOPILOT
 from sepassured.mavlink.url import parse_url
+from sepassured.mavsdkcalls import (
+    Start,
+    read_parameters,
+    resolve,
+    route_mavsdk_logs,
+    with_retries,
+)
 from sepassured.model import frozen
 from sepassured.model.missions import (
     FLAVOURS,
@@ -69,7 +77,6 @@ from sepassured.model.missions import (
 from sepassured.schema import Meta, check
 
 log = logging.getLogger("sepassured.mission")
-_mavsdk_log = logging.getLogger("sepassured.mavsdk")
 
 
 AUTOPILOT_COMPONENT_ID = 1
@@ -143,41 +150,6 @@ class MissionUploader(Protocol):
     async def close(self) -> None: ...
 
 
-# ------------------------------------------------------------------------ MAVSDK logs
-
-_logs_routed = False
-
-_MAVSDK_NOISE = ("No raw connection available", "Sending message failed")
-"""MAVSDK warnings that a raw:// server component (the simulator) always triggers once
-while it starts up; logged at DEBUG."""
-
-
-def route_mavsdk_logs() -> None:
-    """Send MAVSDK's own log lines (otherwise printed to stdout) to Python logging."""
-    global _logs_routed
-    if _logs_routed:
-        return
-    from mavsdk import LogLevel, log_subscribe
-
-    levels = {
-        LogLevel.DEBUG: logging.DEBUG,
-        LogLevel.INFO: logging.INFO,
-        LogLevel.WARN: logging.WARNING,
-        LogLevel.ERROR: logging.ERROR,
-    }
-
-    def handler(level: Any, message: str, _file: str | None, _line: int) -> bool:
-        with contextlib.suppress(Exception):  # never raise into a C callback
-            py_level = levels.get(level, logging.INFO)
-            if message.startswith(_MAVSDK_NOISE):
-                py_level = logging.DEBUG
-            _mavsdk_log.log(py_level, "%s", message)
-        return True
-
-    log_subscribe(handler)
-    _logs_routed = True
-
-
 # ------------------------------------------------------------------ item conversions
 
 
@@ -225,23 +197,6 @@ def from_mavsdk_item(raw: Any, *, source: str = "autopilot mission") -> MissionI
 
 
 # --------------------------------------------------------------------------- adapter
-
-_TRANSIENT = frozenset(
-    {"UNKNOWN", "ERROR", "BUSY", "TIMEOUT", "PROTOCOL_ERROR", "TRANSFER_CANCELLED", "NO_SYSTEM"}
-)
-"""MissionRawResult names worth another attempt; the rest are the autopilot's 'no'."""
-
-
-class _Transient(Exception):
-    def __init__(self, what: str) -> None:
-        super().__init__(what)
-        self.what = what
-
-
-class _Refused(Exception):
-    def __init__(self, what: str) -> None:
-        super().__init__(what)
-        self.what = what
 
 
 class MavsdkMissionAdapter:
@@ -333,7 +288,7 @@ class MavsdkMissionAdapter:
 
             def on_autopilot(system: Any) -> None:
                 with contextlib.suppress(RuntimeError):
-                    loop.call_soon_threadsafe(_resolve, found, system)
+                    loop.call_soon_threadsafe(resolve, found, system)
 
             handle = sdk.first_autopilot_async(s.connect_timeout_s, on_autopilot)
             try:
@@ -419,7 +374,7 @@ class MavsdkMissionAdapter:
             flavour = FLAVOUR_OF_AUTOPILOT.get(autopilot)
             if flavour is not None:
                 with contextlib.suppress(RuntimeError):
-                    loop.call_soon_threadsafe(_resolve, found, flavour)
+                    loop.call_soon_threadsafe(resolve, found, flavour)
 
         handle = self._direct.subscribe_message("HEARTBEAT", on_heartbeat)
         try:
@@ -455,71 +410,27 @@ class MavsdkMissionAdapter:
             raise MissionError("mission adapter: not connected")
         return self._raw
 
-    async def _call(
-        self,
-        what: str,
-        start: Callable[[Callable[..., None]], None],
-        cancel: Callable[[], object] | None = None,
-    ) -> tuple[Any, ...]:
-        """Start one MAVSDK ``*_async`` call and await its callback under a timeout.
-
-        Returns the callback's data (after the result); transient failures raise
-        ``_Transient``, refusals ``_Refused``. On a timeout ``cancel`` (MAVSDK's cancel
-        of the transfer) is called, so the retry does not find MAVSDK BUSY.
-        """
-        from mavsdk.plugins.mission_raw import MissionRawResult
-
-        loop = self._loop
-        assert loop is not None
-        done: asyncio.Future[tuple[Any, ...]] = loop.create_future()
-
-        def callback(result: Any, *data: Any) -> None:
-            with contextlib.suppress(RuntimeError):  # the loop is gone
-                loop.call_soon_threadsafe(_resolve, done, (result, *data[:-1]))
-
-        try:
-            async with asyncio.timeout(self.settings.call_timeout_s):
-                start(callback)
-                result, *data = await done
-        except TimeoutError as exc:
-            if cancel is not None:
-                with contextlib.suppress(Exception):
-                    cancel()
-            raise _Transient(
-                f"{what}: no answer within {self.settings.call_timeout_s:g} s"
-            ) from exc
-        name = getattr(result, "name", str(result))
-        if result == MissionRawResult.SUCCESS:
-            return tuple(data)
-        if name in _TRANSIENT:
-            raise _Transient(f"{what}: {name}")
-        raise _Refused(f"{what}: the autopilot answered {name}")
-
     async def _with_retries(
         self,
         what: str,
-        start: Callable[[Callable[..., None]], None],
+        start: Start,
         cancel: Callable[[], object] | None = None,
         *,
         accept: frozenset[str] = frozenset(),
     ) -> tuple[tuple[Any, ...], int]:
+        """One MAVSDK call under this adapter's timeout, retries and backoff."""
+        assert self._loop is not None
         s = self.settings
-        delay = s.retry_backoff_s
-        last = ""
-        for attempt in range(1, s.retries + 2):
-            try:
-                return await self._call(what, start, cancel), attempt
-            except _Refused as exc:
-                if any(word in exc.what for word in accept):
-                    return (), attempt
-                raise MissionError(exc.what) from None
-            except _Transient as exc:
-                last = exc.what
-                log.info("mission adapter: %s (attempt %d of %d)", last, attempt, s.retries + 1)
-                if attempt <= s.retries:
-                    await asyncio.sleep(delay)
-                    delay *= 2
-        raise MissionError(f"{last}; gave up after {s.retries + 1} attempts")
+        return await with_retries(
+            self._loop,
+            what,
+            start,
+            cancel,
+            timeout_s=s.call_timeout_s,
+            retries=s.retries,
+            backoff_s=s.retry_backoff_s,
+            accept=accept,
+        )
 
     # ------------------------------------------------------------------ operations
 
@@ -536,7 +447,7 @@ class MavsdkMissionAdapter:
         if self._param is None:
             self._param = Param(self._system)
         assert self._loop is not None
-        out = await _read_parameters(self._param, self._loop, wanted, timeout_s)
+        out = await read_parameters(self._param, self._loop, wanted, timeout_s)
         log.info("mission adapter: parameters %s", out)
         return out
 
@@ -693,42 +604,6 @@ class MavsdkMissionAdapter:
                 async with asyncio.timeout(remaining):
                     await self._progress_changed.wait()
         return True
-
-
-async def _read_parameters(
-    param: Any, loop: asyncio.AbstractEventLoop, wanted: Sequence[Sequence[str]], timeout_s: float
-) -> dict[str, float]:
-    """The blocking Param calls on a worker thread, one at a time, within ``timeout_s``."""
-    deadline = loop.time() + timeout_s
-    out: dict[str, float] = {}
-
-    def read(name: str) -> float | None:
-        for getter in (param.get_param_float, param.get_param_int):
-            try:
-                return float(getter(name))
-            except Exception:  # MAVSDK's ParamError: missing, wrong type, timeout
-                continue
-        return None
-
-    for group in wanted:
-        for name in group:
-            left = deadline - loop.time()
-            if left <= 0:
-                return out
-            try:
-                async with asyncio.timeout(left):
-                    value = await loop.run_in_executor(None, read, name)
-            except TimeoutError:
-                return out
-            if value is not None and math.isfinite(value):
-                out[name] = value
-                break
-    return out
-
-
-def _resolve(future: asyncio.Future[Any], value: Any) -> None:
-    if not future.done():
-        future.set_result(value)
 
 
 def _accepted_current(mission: Mission, index: int, flavour: Flavour) -> frozenset[int]:
