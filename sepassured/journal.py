@@ -34,6 +34,7 @@ from typing import Any
 
 from sepassured.decision import Avoidance
 from sepassured.errors import InputError
+from sepassured.mavlink.items import int_coordinates
 from sepassured.model import frozen
 from sepassured.model.missions import MavCmd, Mission, MissionItem
 from sepassured.statefile import mission_from_json, mission_to_json
@@ -55,7 +56,7 @@ def _item_bytes(item: MissionItem) -> bytes:
     params (packed into ArduPilot's own storage) do not come back bit for bit."""
     out = struct.pack("<H", item.command & 0xFFFF)
     if item.has_position and math.isfinite(item.lat_deg) and math.isfinite(item.lon_deg):
-        out += struct.pack("<ii", round(item.lat_deg * 1e7), round(item.lon_deg * 1e7))
+        out += struct.pack("<ii", *int_coordinates(item))
     if item.command == MavCmd.DO_CHANGE_SPEED:
         speed = round(item.param2 * 4) if math.isfinite(item.param2) else 0
         kind = int(item.param1) if math.isfinite(item.param1) else 0

@@ -56,6 +56,7 @@ from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Protocol
 
 from sepassured.errors import MissionError
+from sepassured.mavlink.items import int_coordinates, item_from_fields
 from sepassured.mavlink.modes import FLAVOUR_OF_AUTOPILOT
 from sepassured.mavlink.url import parse_url
 from sepassured.mavsdkcalls import (
@@ -81,9 +82,6 @@ log = logging.getLogger("sepassured.mission")
 
 AUTOPILOT_COMPONENT_ID = 1
 """MAV_COMP_ID_AUTOPILOT1: where MISSION_SET_CURRENT goes."""
-
-DEG_E7 = 1e7
-"""MISSION_ITEM_INT's degE7 latitude/longitude unit (it never leaves this module)."""
 
 
 @frozen
@@ -157,6 +155,7 @@ def to_mavsdk_item(item: MissionItem) -> Any:
     """A model item as MAVSDK's ``MissionItem`` (degE7 integers)."""
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
+    x, y = int_coordinates(item)
     return RawItem(
         seq=item.seq,
         frame=int(item.frame),
@@ -167,8 +166,8 @@ def to_mavsdk_item(item: MissionItem) -> Any:
         param2=item.param2,
         param3=item.param3,
         param4=item.param4,
-        x=round(item.lat_deg * DEG_E7),
-        y=round(item.lon_deg * DEG_E7),
+        x=x,
+        y=y,
         z=item.alt_m,
         mission_type=item.mission_type,
     )
@@ -177,21 +176,7 @@ def to_mavsdk_item(item: MissionItem) -> Any:
 def from_mavsdk_item(raw: Any, *, source: str = "autopilot mission") -> MissionItem:
     """MAVSDK's ``MissionItem`` as a model item; MissionError if it is not a valid one."""
     try:
-        return MissionItem(
-            seq=int(raw.seq),
-            frame=int(raw.frame),
-            command=int(raw.command),
-            current=bool(raw.current),
-            autocontinue=bool(raw.autocontinue),
-            param1=float(raw.param1),
-            param2=float(raw.param2),
-            param3=float(raw.param3),
-            param4=float(raw.param4),
-            lat_deg=int(raw.x) / DEG_E7,
-            lon_deg=int(raw.y) / DEG_E7,
-            alt_m=float(raw.z),
-            mission_type=int(raw.mission_type),
-        )
+        return item_from_fields(raw)
     except (ValueError, TypeError, AttributeError) as exc:
         raise MissionError(f"{source}: item {getattr(raw, 'seq', '?')}: {exc}") from exc
 

@@ -1,6 +1,6 @@
 """Mission value objects, shared by the MAVSDK adapter (sepassured.mission), the guardian
 and the simulated autopilot. SI inside: latitude/longitude in degrees, altitudes in
-metres; the wire's degE7 integers exist only in sepassured.mission and sepassured.sim.
+metres; the wire's degE7 integers exist only in sepassured.mavlink.items.
 
 Two views of one mission:
 * the *wire* view: MISSION_ITEM_INT items exactly as the autopilot stores them, seq

@@ -45,6 +45,7 @@ from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sepassured.mavlink.items import int_coordinates
 from sepassured.model import frozen
 from sepassured.model.missions import Flavour, MavCmd, MavFrame, MissionItem
 
@@ -143,7 +144,8 @@ def _float_bits(value: int) -> float:
 def px4_item_crc(item: MissionItem, crc: int, *, as_int: bool = True) -> int:
     """One item folded into PX4's mission CRC (``crc32_for_mission_item``)."""
     if as_int:
-        x, y = _float_bits(round(item.lat_deg * 1e7)), _float_bits(round(item.lon_deg * 1e7))
+        lat, lon = int_coordinates(item)
+        x, y = _float_bits(lat), _float_bits(lon)
     else:
         x, y = item.lat_deg, item.lon_deg
     raw = struct.pack(

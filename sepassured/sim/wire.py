@@ -15,12 +15,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sepassured.mavlink.items import int_coordinates, item_from_fields
 from sepassured.model.missions import Flavour, MissionItem
 from sepassured.sim.missionstore import Ack, Count, Item, Outgoing, Request
 from sepassured.sim.params import ParamValue
-
-DEG_E7 = 1e7
-"""MISSION_ITEM_INT's degE7 latitude/longitude unit."""
 
 FLIGHT_SW_VERSION: dict[Flavour, int] = {
     "ardupilot": (4 << 24) | (7 << 16) | (0 << 8) | mav.FIRMWARE_VERSION_TYPE_DEV,
@@ -45,23 +43,8 @@ def mission_item(msg: Any) -> tuple[MissionItem | None, bool]:
     """A received MISSION_ITEM_INT / MISSION_ITEM as a :class:`MissionItem` (None when its
     values are unusable), and whether it came as MISSION_ITEM_INT."""
     as_int = msg.get_type() == "MISSION_ITEM_INT"
-    scale = DEG_E7 if as_int else 1.0
     try:
-        item = MissionItem(
-            seq=int(msg.seq),
-            frame=int(msg.frame),
-            command=int(msg.command),
-            current=bool(msg.current),
-            autocontinue=bool(msg.autocontinue),
-            param1=float(msg.param1),
-            param2=float(msg.param2),
-            param3=float(msg.param3),
-            param4=float(msg.param4),
-            lat_deg=msg.x / scale,
-            lon_deg=msg.y / scale,
-            alt_m=float(msg.z),
-            mission_type=int(getattr(msg, "mission_type", 0)),
-        )
+        item = item_from_fields(msg, int_coordinates=as_int)
     except ValueError:
         return None, as_int
     return item, as_int
@@ -84,7 +67,7 @@ def outgoing(out: Outgoing) -> tuple[Any, bytes]:
         params = (it.param1, it.param2, it.param3, it.param4)
         head = (*out.target, it.seq, *fields, *params)
         if out.as_int:
-            lat, lon = round(it.lat_deg * DEG_E7), round(it.lon_deg * DEG_E7)
+            lat, lon = int_coordinates(it)
             msg = mav.MAVLink_mission_item_int_message(*head, lat, lon, it.alt_m, it.mission_type)
             return msg, b""
         msg = mav.MAVLink_mission_item_message(

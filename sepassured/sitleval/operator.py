@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 
 from sepassured.geo import Geodetic, PathFrame
+from sepassured.mavlink.items import int_coordinates
 from sepassured.model import frozen
 from sepassured.model.events import GlobalPosition
 from sepassured.model.missions import Flavour, MavCmd, MavFrame, Mission, MissionItem
@@ -154,9 +155,7 @@ def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> list[str]:
             u, v = getattr(x, name), getattr(y, name)
             if not (u == v or (math.isnan(u) and math.isnan(v)) or abs(u - v) < 1e-4):
                 diffs.append(f"{name} {u:g} != {v:g}")
-        if round(x.lat_deg * 1e7) != round(y.lat_deg * 1e7) or round(x.lon_deg * 1e7) != round(
-            y.lon_deg * 1e7
-        ):
+        if int_coordinates(x) != int_coordinates(y):
             diffs.append("position")
         if abs(x.alt_m - y.alt_m) > 0.01:
             diffs.append(f"altitude {x.alt_m:g} != {y.alt_m:g}")

@@ -13,10 +13,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sepassured.mavlink.items import int_coordinates, item_from_fields
 from sepassured.model.missions import Flavour, MissionItem
-
-DEG_E7 = 1e7
-"""MISSION_ITEM_INT carries latitude and longitude in degrees x 10^7."""
 
 _COUNT_EXTENDED = struct.Struct("<HBBBI")
 """MISSION_COUNT payload with its extensions: count, target system and component, then
@@ -89,21 +87,7 @@ def opaque_id(msg: Any) -> int | None:
 
 def item_from_msg(msg: Any) -> MissionItem:
     """A MISSION_ITEM_INT as the neutral-unit :class:`MissionItem` (wire seq kept)."""
-    return MissionItem(
-        seq=int(msg.seq),
-        command=int(msg.command),
-        frame=int(msg.frame),
-        current=bool(msg.current),
-        autocontinue=bool(msg.autocontinue),
-        param1=float(msg.param1),
-        param2=float(msg.param2),
-        param3=float(msg.param3),
-        param4=float(msg.param4),
-        lat_deg=int(msg.x) / DEG_E7,
-        lon_deg=int(msg.y) / DEG_E7,
-        alt_m=float(msg.z),
-        mission_type=int(getattr(msg, "mission_type", 0) or 0),
-    )
+    return item_from_fields(msg)
 
 
 def item_to_msg(item: MissionItem, target_system: int, target_component: int) -> Any:
@@ -120,8 +104,7 @@ def item_to_msg(item: MissionItem, target_system: int, target_component: int) ->
         item.param2,
         item.param3,
         item.param4,
-        round(item.lat_deg * DEG_E7),
-        round(item.lon_deg * DEG_E7),
+        *int_coordinates(item),
         item.alt_m,
         item.mission_type,
     )
