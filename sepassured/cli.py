@@ -99,6 +99,15 @@ def scenario_arg(text: str) -> Path:
     return bundled_scenario_path(text)
 
 
+def write_json(path: Path, doc: object) -> None:
+    """Write a command's JSON document as the contracts of ``DESIGN.md`` are written
+    (indent 1, a final newline), making its folder if need be."""
+    import json
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+
+
 def _wanted(argv: Sequence[str]) -> str | None:
     """The sub-command ``argv`` names (the first word that is not a global option)."""
     for word in argv:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import matplotlib
 
@@ -17,12 +17,29 @@ matplotlib.use("Agg")
 import itertools
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 from sepassured.model.plan import IntruderState, Node, Separation
 
+if TYPE_CHECKING:
+    from sepassured.scenario import Scenario
+
 SNAPSHOTS = 4
 """Rows of the figure: the ownship at the first node, two in between, and the last."""
+
+
+def save_figure(
+    fig: Figure, out: Path, title: str, *, dpi: int = 90, title_size: float | None = None
+) -> Path:
+    """Title ``fig``, lay it out, write it to ``out`` (its folder made if need be) and
+    close it; returns ``out``."""
+    fig.suptitle(title, fontsize=title_size)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
 
 
 def _at(nodes: Sequence[Node], t: float) -> tuple[float, float, float]:
@@ -118,28 +135,29 @@ def plot_paths(
         side.set_ylim(z_mid - z_half, z_mid + z_half)
         if row == 0:
             top.legend(loc="upper right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title)
 
 
-def plot_flight(
-    out: str | Path,
-    *,
-    title: str,
-    flown: Sequence[Node],
-    truth: dict[str, Any],
-    separation: Separation,
-    length_unit: str,
-    length_m: float,
-) -> Path:
+class Flight(Protocol):
+    """A flight to draw (the closed loop's and the demo's results)."""
+
+    @property
+    def flown(self) -> Sequence[Node]:
+        """The ownship's path, in the scenario's path frame."""
+
+    @property
+    def truth(self) -> dict[str, Any]:
+        """Each intruder's true track, (k, 3) positions in the path frame."""
+
+
+def plot_flight(out: str | Path, title: str, flight: Flight, scenario: Scenario) -> Path:
     """The paper's Fig. 5: top and side views of the flown path and the true intruder
-    tracks, each intruder's separation volume drawn where it starts."""
+    tracks, each intruder's separation volume drawn where it starts, in the scenario's
+    length unit."""
     out = Path(out)
-    k = length_m
+    flown, truth, separation = flight.flown, flight.truth, scenario.separation
+    length_unit = scenario.units.length
+    k = scenario.units.length_m
     fig, (top, side) = plt.subplots(1, 2, figsize=(14, 6))
     xs = [n.x_m / k for n in flown]
     ys = [n.y_m / k for n in flown]
@@ -181,9 +199,4 @@ def plot_flight(
     top.set_title("top view")
     side.set_title("side view")
     top.legend(loc="upper right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title)

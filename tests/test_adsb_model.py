@@ -73,6 +73,7 @@ def errors_path(
     )
 
 
+@pytest.mark.fast
 def test_tables_match_91_227_minimums() -> None:
     assert NACP_EPU_M[8] == pytest.approx(92.6)
     assert NACV_HORIZONTAL_MPS[1] == 10.0
@@ -88,6 +89,7 @@ def test_tables_match_91_227_minimums() -> None:
     assert sigma_from_95_radius(1.0) * RAYLEIGH_95 == pytest.approx(1.0)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(("nacp", "nacv"), [(8, 1), (9, 2), (6, 3)])
 def test_95_percent_radii_over_many_samples(nacp: int, nacv: int) -> None:
     model = AdsbErrorModel(nacp=nacp, nacv=nacv, latency_max_s=0.0, dropout_probability=0.0)
@@ -104,6 +106,7 @@ def test_95_percent_radii_over_many_samples(nacp: int, nacv: int) -> None:
         assert abs(np.mean(e)) < 4 * model.position_sigma_h_m / math.sqrt(len(e))
 
 
+@pytest.mark.fast
 def test_altitude_is_quantised_to_25_ft_with_a_small_error() -> None:
     model = AdsbErrorModel(latency_max_s=0.0, dropout_probability=0.0)
     gen = AdsbGenerator(FRAME, model, seed=3)
@@ -119,6 +122,7 @@ def test_altitude_is_quantised_to_25_ft_with_a_small_error() -> None:
     assert np.std(evz) < 1.0
 
 
+@pytest.mark.fast
 def test_vertical_rate_from_nacv_uses_the_table() -> None:
     model = AdsbErrorModel(vertical_rate_from_nacv=True, latency_max_s=0.0)
     assert model.vertical_rate_sigma == pytest.approx(50 * FT_M / 1.96, rel=1e-3)
@@ -127,6 +131,7 @@ def test_vertical_rate_from_nacv_uses_the_table() -> None:
     assert np.quantile(np.abs(evz), 0.95) == pytest.approx(50 * FT_M, rel=0.04)
 
 
+@pytest.mark.fast
 def test_latency_shows_an_older_truth_within_0_6_s() -> None:
     # NACp 11 (sigma 1.2 m) so the 0..60 m lag stands out of the position noise
     model = dataclasses.replace(
@@ -163,6 +168,7 @@ def test_dropout_rate() -> None:
     assert 1.0 - n / 20_000 == pytest.approx(0.02, abs=0.005)
 
 
+@pytest.mark.fast
 def test_seeded_reproducibility() -> None:
     intruders = crowd(5)
     runs = []
@@ -176,6 +182,7 @@ def test_seeded_reproducibility() -> None:
     assert a == runs[0][0]
 
 
+@pytest.mark.fast
 def test_flags_identity_and_fields() -> None:
     intruders = crowd(3)
     gen = AdsbGenerator(FRAME, AdsbErrorModel(dropout_probability=0.0), seed=1)
@@ -219,6 +226,7 @@ def test_flags_identity_and_fields() -> None:
         IntruderIdentity(icao_address=1 << 24, callsign="X")
 
 
+@pytest.mark.fast
 def test_perfect_reports_are_the_truth() -> None:
     intruders = crowd(200, speed_mps=70.0, spread_m=80_000.0)
     gen = AdsbGenerator(FRAME, AdsbErrorModel.perfect(), seed=9)
@@ -230,6 +238,7 @@ def test_perfect_reports_are_the_truth() -> None:
             assert np.max(np.abs(e)) < 1e-6
 
 
+@pytest.mark.fast
 def test_fast_frame_agrees_with_geo_pathframe() -> None:
     rng = np.random.default_rng(0)
     for lat0, lon0, h0, course in [
@@ -251,6 +260,7 @@ def test_fast_frame_agrees_with_geo_pathframe() -> None:
         assert np.allclose(vn, vn2, atol=1e-9) and np.allclose(ve, ve2, atol=1e-9)
 
 
+@pytest.mark.fast
 def test_correlated_errors_keep_their_sigma() -> None:
     model = AdsbErrorModel(correlation_time_s=30.0, latency_max_s=0.0, dropout_probability=0.0)
     gen = AdsbGenerator(FRAME, model, seed=4)
@@ -265,6 +275,7 @@ def test_correlated_errors_keep_their_sigma() -> None:
     assert np.std(e) == pytest.approx(model.position_sigma_h_m, rel=0.05)
 
 
+@pytest.mark.fast
 def test_bad_model_values_are_refused() -> None:
     with pytest.raises(ValueError, match="nacp"):
         AdsbErrorModel(nacp=12)
@@ -278,6 +289,7 @@ def test_bad_model_values_are_refused() -> None:
         AdsbErrorModel(altitude_sigma_m=math.nan)
 
 
+@pytest.mark.fast
 def test_reports_feed_the_track_table() -> None:
     table = TrackTable(TrafficConfig(max_range_m=None, max_relative_alt_m=None))
     gen = AdsbGenerator(FRAME, seed=8)
@@ -289,6 +301,7 @@ def test_reports_feed_the_track_table() -> None:
     assert table.counters.get("accepted", 0) >= 90
 
 
+@pytest.mark.fast
 def test_empty_and_from_quality() -> None:
     gen = AdsbGenerator(FRAME, seed=1)
     assert gen.reports([], 0.0) == []
@@ -313,6 +326,7 @@ def test_cheap_enough_for_the_closed_loop() -> None:
     assert elapsed < 2.0, f"{elapsed:.2f} s of CPU"  # ~0.4 s measured on an idle core
 
 
+@pytest.mark.fast
 def test_geodetic_truth_in_perfect_reports_out() -> None:
     truth = intruder_from_geodetic(FRAME, "ga", 40.30, -111.70, 2100.0, (30.0, -40.0, -2.0))
     gen = AdsbGenerator(FRAME, AdsbErrorModel.perfect(), seed=1)

@@ -15,6 +15,8 @@ from sepassured.airframe import (
     parameter_names,
 )
 
+pytestmark = pytest.mark.fast
+
 CONFIG = AirframeConfig(cruise_airspeed_mps=15.0, min_airspeed_mps=10.0, max_airspeed_mps=25.0)
 
 

@@ -22,6 +22,8 @@ from sepassured.sim.baseline import (
 from sepassured.sim.closedloop import SimOptions, run
 from sepassured.units import NMI_M
 
+pytestmark = pytest.mark.fast
+
 SEP = Separation(horizontal_m=1219.2, vertical_m=152.4)
 CFG = BaselineConfig.from_separation(SEP)
 

@@ -29,6 +29,7 @@ def test_no_loss_of_separation_with_adsb_error(noisy: SimResult) -> None:
     assert noisy.wall_s < 60  # the 20 s target is measured by `sepassured sim`
 
 
+@pytest.mark.fast
 def test_no_avoidance_loses_separation() -> None:
     result = run(TABLE3, SimOptions(seed=0, avoid=False))
     assert result.los_seconds > 60
@@ -114,6 +115,7 @@ def _first_replan_s(result: SimResult) -> float:
     return min(float(d.split("s ", 1)[0]) for d in result.decisions if " upload: " in d)
 
 
+@pytest.mark.fast
 def test_a_new_conflict_is_replanned_at_once() -> None:
     scenario, turn = _turner_scenario()
     base = SimOptions(perfect=True, manoeuvres=(turn,), replan_period_s=60.0)

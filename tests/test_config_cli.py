@@ -16,6 +16,7 @@ from sepassured.cli import EXIT_BAD_INPUT, EXIT_OK, main
 SHIPPED = Path(__file__).resolve().parents[1] / "config" / "sepassured.yaml"
 
 
+@pytest.mark.fast
 def test_shipped_config_is_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check-config", str(SHIPPED)]) == EXIT_OK
     out, err = capsys.readouterr()
@@ -35,6 +36,7 @@ def _with_state_dir(tmp_path: Path, state_dir: Path) -> Path:
     return path
 
 
+@pytest.mark.fast
 def test_unwritable_state_directory_fails(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -61,6 +63,7 @@ def test_unwritable_state_directory_fails(
     assert f"service.state_dir: {a_file} is not a directory" in capsys.readouterr().err
 
 
+@pytest.mark.fast
 def test_show_lists_effective_values(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "s.yaml"
     path.write_text("separation: {preset: paper}\ntraffic: {own_icao: ['a1b2c3', '00ABCD']}\n")
@@ -74,6 +77,7 @@ def test_show_lists_effective_values(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "  planner.floor_m = null\n" in out
 
 
+@pytest.mark.fast
 def test_bad_file_exits_2_naming_file_key_problem(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -88,11 +92,13 @@ def test_bad_file_exits_2_naming_file_key_problem(
     )
 
 
+@pytest.mark.fast
 def test_missing_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check-config", str(tmp_path / "nope.yaml")]) == EXIT_BAD_INPUT
     assert "nope.yaml: no such file" in capsys.readouterr().err
 
 
+@pytest.mark.fast
 def test_signing_key_is_read(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     key = tmp_path / "signing.key"
     path = tmp_path / "s.yaml"
@@ -112,6 +118,7 @@ def test_signing_key_is_read(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert main(["check-config", str(path)]) == EXIT_OK
 
 
+@pytest.mark.fast
 def test_read_signing_key_values(tmp_path: Path) -> None:
     from sepassured.mavlink.codec import load_signing_key as read_signing_key
 
@@ -171,6 +178,7 @@ def test_deeply_nested_config_is_one_line_exit_2(
     assert lines[0].endswith("nested deeper than 64 levels")
 
 
+@pytest.mark.fast
 def test_duplicate_keys_anywhere_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -181,6 +189,7 @@ def test_duplicate_keys_anywhere_are_refused(
     assert f"{path}: not valid YAML: line 4 column 3: duplicate key 'max_tracks'" in err
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     "shipped",
     [SHIPPED, *(SHIPPED.parents[1] / "sitl" / n for n in ("ardupilot.yaml", "px4.yaml",
@@ -197,6 +206,7 @@ def test_shipped_configs_stay_on_loopback(shipped: Path) -> None:
         assert endpoint.loopback, endpoint
 
 
+@pytest.mark.fast
 def test_exposed_links_get_a_note(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "open.yaml"
     path.write_text(

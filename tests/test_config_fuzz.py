@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -71,6 +72,7 @@ def test_any_document_gives_a_config_or_a_named_error(doc: object) -> None:
         assert isinstance(config, Config)
 
 
+@pytest.mark.fast
 @settings(max_examples=200, deadline=None)
 @given(st.text(max_size=200))
 def test_any_text_gives_a_config_or_an_error(text: str) -> None:

@@ -30,6 +30,8 @@ from sepassured.model.plan import PlannerSettings
 from sepassured.model.tracks import OwnshipConfig, TrafficConfig
 from sepassured.units import FPM_MPS, FT_M, KT_MPS, NMI_M
 
+pytestmark = pytest.mark.fast
+
 SHIPPED = Path(__file__).resolve().parents[1] / "config" / "sepassured.yaml"
 
 

@@ -28,6 +28,7 @@ from sepassured.statefile import StateFile
 from sepassured.traffic import report_from_state
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     ("text", "expect"),
     [
@@ -49,11 +50,13 @@ def test_bad_config_exits_2_naming_the_key(
     assert err.startswith(f"sepassured run: {path}: ") and expect in err
 
 
+@pytest.mark.fast
 def test_missing_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["run", "--config", str(tmp_path / "none.yaml")]) == 2
     assert "none.yaml: no such file" in capsys.readouterr().err
 
 
+@pytest.mark.fast
 def test_json_log_lines_carry_the_structured_fields() -> None:
     record = logging.LogRecord("sepassured.daemon", logging.INFO, __file__, 1,
                                "replan: %s", ("upload",), None)  # fmt: skip

@@ -20,6 +20,8 @@ from sepassured.model.missions import Flavour, Mission, Waypoint, waypoint_items
 from sepassured.reconcile import missions_match, reconcile
 from sepassured.statefile import SavedState
 
+pytestmark = pytest.mark.fast
+
 
 def _m(*norths: float, speed: float | None = None) -> Mission:
     return Mission.of(

@@ -98,6 +98,7 @@ def _run_notified(
     return got, daemon
 
 
+@pytest.mark.fast
 def test_ready_status_watchdog_stopping(tmp_path: Path) -> None:
     got, _daemon = _run_notified(tmp_path, make_config(tmp_path), 20.0, inline_offload)
     msgs = [m for _, m in got]
@@ -112,6 +113,7 @@ def test_ready_status_watchdog_stopping(tmp_path: Path) -> None:
     assert any(m.startswith("STATUS=") and "armed AUTO" in m for m in msgs)
 
 
+@pytest.mark.fast
 def test_a_hung_replan_loop_stops_the_watchdog_pings(tmp_path: Path) -> None:
     hang = HangingOffload(good=8)
     got, daemon = _run_notified(tmp_path, make_config(tmp_path), 70.0, hang)
@@ -178,6 +180,7 @@ def test_unanswered_fallback_is_retried_and_reported(tmp_path: Path) -> None:
     assert "DAA: loiter command failed" in texts
 
 
+@pytest.mark.fast
 def test_dropped_reports_are_counted_and_logged_periodically(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -214,6 +217,7 @@ class FailingOffload:
         return fn(*args, **kwargs)
 
 
+@pytest.mark.fast
 def test_a_failing_tick_is_counted_and_guarding_goes_on(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -243,6 +247,7 @@ def test_a_failing_tick_is_counted_and_guarding_goes_on(
     assert 1 <= len(logged) <= 2 and logged[0].exc_info is not None
 
 
+@pytest.mark.fast
 def test_a_crashed_task_still_decides_what_to_leave_then_fails(tmp_path: Path) -> None:
     """A bug ends a task mid-avoidance with the intruder still closing: the avoidance stays
     on the autopilot (its route is the safe one) and the daemon fails for systemd."""

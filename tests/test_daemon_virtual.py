@@ -36,6 +36,8 @@ from sepassured.statefile import StateFile
 from sepassured.testing import FakeMissionUploader, ScriptedLink, VirtualTimeLoop, inline_offload
 from sepassured.traffic import report_from_state
 
+pytestmark = pytest.mark.fast
+
 HOME = Geodetic(47.0, 8.0, 400.0)
 START = Geodetic(47.0, 8.0, 500.0)
 SPEED_MPS = 25.0

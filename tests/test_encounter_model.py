@@ -38,6 +38,7 @@ def _chi2(observed: np.ndarray, expected_p: np.ndarray) -> float:
     return float(stats.chisquare(observed, expected).pvalue)
 
 
+@pytest.mark.fast
 def test_fwse_parses_to_its_published_sizes() -> None:
     m = load_model("fwse")
     assert sum(c.size for c in m.initial.counts if c is not None) == 183_145
@@ -59,6 +60,7 @@ def test_fwse_parses_to_its_published_sizes() -> None:
         assert bundled_model_path(name).with_name("LICENSE").is_file()
 
 
+@pytest.mark.fast
 def test_bad_model_files_name_the_file_and_the_section(tmp_path: Path) -> None:
     text = bundled_model_path("fwse").read_text(encoding="utf-8")
     lines = text.splitlines()
@@ -83,6 +85,7 @@ def _count_marginal(counts: np.ndarray) -> np.ndarray:
     return out
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", ["fwse", "rotorcraft"])
 def test_initial_marginals_match_the_counts(name: str) -> None:
     s = sampler_for(name)
@@ -97,6 +100,7 @@ def test_initial_marginals_match_the_counts(name: str) -> None:
         assert p > ALPHA, f"{name} {label}: chi-square p = {p:.2g}"
 
 
+@pytest.mark.fast
 def test_conditional_draws_follow_their_column() -> None:
     """Fixing G, A and L picks one column of v's table: the draws follow that column
     (which only the file's column-major, first-parent-fastest layout gives)."""
@@ -114,6 +118,7 @@ def test_conditional_draws_follow_their_column() -> None:
     assert _chi2(observed, counts[0 + 5 * 3 + 5 * 4 * 3] + 1.0) < 1e-12
 
 
+@pytest.mark.fast
 def test_one_transition_follows_the_transition_counts() -> None:
     """From one fixed state, the next turn-rate bin is distributed as its counts say."""
     s = sampler_for("fwse")
@@ -158,6 +163,7 @@ def test_tracks_stay_physical() -> None:
     assert 60 < float(np.median(speeds)) < 165
 
 
+@pytest.mark.fast
 def test_sampling_is_reproducible_and_rejects_nothing_it_should_keep() -> None:
     s = Sampler(load_model("rotorcraft"))
     a = s.tracks(np.random.default_rng(1), 5, 120, fixed={"G": 0, "A": 3, "L": 1})

@@ -68,6 +68,7 @@ def test_model_encounters_stay_inside_their_ranges(encounters: list[Encounter]) 
     assert speeds == {29, 40} and heights == {400, 1200}
 
 
+@pytest.mark.fast
 def test_without_avoidance_the_designed_closest_approach_happens(
     encounters: list[Encounter],
 ) -> None:
@@ -118,6 +119,7 @@ def test_several_intruders_meet_the_leg_in_turn() -> None:
     assert cpa_times(rng, 1, (120.0, 120.0)) == [120.0]
 
 
+@pytest.mark.fast
 def test_bad_pairing_settings_are_clear_errors() -> None:
     with pytest.raises(InputError, match=r"max_wind_mps: expected 0 to 11\.2"):
         MonteCarloConfig(model="fwse", max_wind_mps=15.0)
@@ -127,6 +129,7 @@ def test_bad_pairing_settings_are_clear_errors() -> None:
         PairingConfig(min_intruders=3, max_intruders=2)
 
 
+@pytest.mark.fast
 def test_scores_are_exact_on_straight_pieces() -> None:
     """Head-on at 60 m/s closing, 100 m across and 20 m below: NMAC and LoWC, for the
     closed-form spans; the CPA at the crossing."""
@@ -148,6 +151,7 @@ def test_scores_are_exact_on_straight_pieces() -> None:
     assert not (s2.nmac or s2.lowc) and s2.los and s2.vmd_m == pytest.approx(-120.0)
 
 
+@pytest.mark.fast
 def test_wilson_and_mover_intervals() -> None:
     lo, hi = wilson(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
@@ -170,6 +174,7 @@ def test_wilson_and_mover_intervals() -> None:
     assert rw.value == pytest.approx((1 / 10) / (6 / 10))
 
 
+@pytest.mark.fast
 def test_the_interval_covers_the_true_ratio() -> None:
     """Coverage of the 95 % interval on paired simulated data (positively correlated, as
     real encounters are): at least 95 % of the intervals hold the true ratio."""

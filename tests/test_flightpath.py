@@ -26,6 +26,8 @@ from sepassured.model.missions import (
     waypoint_items,
 )
 
+pytestmark = pytest.mark.fast
+
 ORIGIN = Geodetic(47.0, 8.0, 500.0)
 FRAME = PathFrame.from_origin(47.0, 8.0, 500.0, 0.0)
 SLOPE = Airframe(cruise_airspeed_mps=20.0, min_airspeed_mps=12.0, max_airspeed_mps=30.0,

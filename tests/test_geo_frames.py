@@ -51,6 +51,7 @@ def test_path_geodetic_path_round_trip(
     assert math.dist(got, (x, y, z)) < 1e-3
 
 
+@pytest.mark.fast
 def test_round_trip_vectorised() -> None:
     frame = PathFrame.from_origin(47.4, 8.5, 430.0, 33.0)
     rng = np.random.default_rng(1)
@@ -63,6 +64,7 @@ def test_round_trip_vectorised() -> None:
     assert np.array_equal(z2, z)
 
 
+@pytest.mark.fast
 def test_axes_course_north_and_east() -> None:
     north = PathFrame.from_origin(10.0, 20.0, 100.0, 0.0)
     x, y, _z = north.to_path(*pymap3d.enu2geodetic(0.0, 1000.0, 0.0, 10.0, 20.0, 100.0))
@@ -76,6 +78,7 @@ def test_axes_course_north_and_east() -> None:
     assert x == pytest.approx(1000.0, abs=1e-3) and abs(y) < 1e-3  # south is right of east
 
 
+@pytest.mark.fast
 def test_z_is_altitude_msl_not_enu_up() -> None:
     frame = PathFrame.from_origin(45.0, 7.0, 1000.0, 0.0)
     far = pymap3d.enu2geodetic(0.0, 80_000.0, 0.0, 45.0, 7.0, 1000.0)  # ENU up 0, lower alt
@@ -87,6 +90,7 @@ def test_z_is_altitude_msl_not_enu_up() -> None:
     assert a[:2] == pytest.approx(b[:2], abs=1e-9)
 
 
+@pytest.mark.fast
 def test_from_waypoints_puts_end_on_plus_y_and_feeds_plan_request() -> None:
     start = Geodetic(-33.9, 151.2, 120.0)
     end = Geodetic(-33.7, 151.0, 300.0)
@@ -106,6 +110,7 @@ def test_from_waypoints_puts_end_on_plus_y_and_feeds_plan_request() -> None:
     assert _ecef_distance(end, back) < 1e-3
 
 
+@pytest.mark.fast
 def test_bad_frames_are_refused() -> None:
     with pytest.raises(ValueError, match="same horizontal point"):
         PathFrame.from_waypoints(Geodetic(1, 2, 3), Geodetic(1, 2, 300))
@@ -132,6 +137,7 @@ def test_velocity_round_trip_and_speed_kept(
     assert (n2, e2, d2) == pytest.approx((v_n, v_e, v_d), abs=1e-9)
 
 
+@pytest.mark.fast
 def test_velocity_along_course_at_origin_is_plus_y() -> None:
     frame = PathFrame.from_origin(52.0, 4.0, 0.0, 250.0)
     v_n, v_e, _ = velocity_ned(250.0, 30.0, 0.0)
@@ -139,6 +145,7 @@ def test_velocity_along_course_at_origin_is_plus_y() -> None:
     assert vx == pytest.approx(0.0, abs=1e-9) and vy == pytest.approx(30.0)
 
 
+@pytest.mark.fast
 def test_velocity_matches_finite_difference_of_positions() -> None:
     """A point moved by dead reckoning lands where the path-frame velocity says."""
     frame = PathFrame.from_origin(60.0, 10.0, 200.0, 20.0)
@@ -150,6 +157,7 @@ def test_velocity_matches_finite_difference_of_positions() -> None:
     assert np.linalg.norm((b - a) - v) < 0.05  # 60 m/s, < 5 cm mismatch over 1 s
 
 
+@pytest.mark.fast
 def test_displace_small_offsets() -> None:
     # North along the meridian: matches the geodesic.
     lat2, lon2, alt2 = displace(47.0, 8.0, 0.0, 2000.0, 0.0, 30.0)

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+import pytest
+
 from sepassured import separation
 from sepassured.airframe import Airframe
 from sepassured.config import GuardianConfig
@@ -123,12 +125,14 @@ def _uploaded(d: Decision) -> Mission:
     return d.mission
 
 
+@pytest.mark.fast
 def test_clear_sky_keeps_the_mission() -> None:
     g = _guardian()
     d = g.tick(0.0, _ownship(0.0), TrackTable().picture(0.0), 1)
     assert d.action == "keep" and d.mission is None and not d.threats
 
 
+@pytest.mark.fast
 def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores() -> None:
     g = _guardian()
     table = TrackTable()
@@ -168,6 +172,7 @@ def test_head_on_conflict_uploads_a_safe_splice_then_keeps_then_restores() -> No
     assert not g.avoiding
 
 
+@pytest.mark.fast
 def test_failed_upload_keeps_the_old_mission_and_retries() -> None:
     g = _guardian()
     table = TrackTable()
@@ -179,6 +184,7 @@ def test_failed_upload_keeps_the_old_mission_and_retries() -> None:
     assert d2.action == "upload"
 
 
+@pytest.mark.fast
 def test_rate_limit_and_advisory_mode() -> None:
     g = _guardian(min_upload_interval_s=30)
     table = TrackTable()
@@ -230,6 +236,7 @@ def test_infeasible_flies_the_least_bad_path() -> None:
     assert len(wps) < 15 and min(abs(g) for g in gaps) >= 2 * AIRFRAME.waypoint_radius_m - 1
 
 
+@pytest.mark.fast
 def test_idle_without_ownship_or_mission() -> None:
     g = Guardian(config=GuardianConfig(), separation_minima=SEP, planner=PlannerSettings(),
                  airframe=AIRFRAME)  # fmt: skip
@@ -238,6 +245,7 @@ def test_idle_without_ownship_or_mission() -> None:
     assert g.tick(0.0, None, TrackTable().picture(0.0), 0).action == "idle"
 
 
+@pytest.mark.fast
 def test_splice_renumbers_px4_jumps_too() -> None:
     wp = [Waypoint(lat_deg=40.0, lon_deg=-111.0, alt_msl_m=2600.0, speed_mps=16.0)]
     spliced, first = splice(_mission(), 1, wp, SPEED, "px4")
@@ -249,6 +257,7 @@ def test_splice_renumbers_px4_jumps_too() -> None:
     assert spliced.items[1 + k - 1].param2 == -2.0  # back to the default speed after
 
 
+@pytest.mark.fast
 def test_speed_items_are_airspeeds_on_both_autopilots() -> None:
     wp = [Waypoint(lat_deg=40.0, lon_deg=-111.0, alt_msl_m=2600.0, speed_mps=16.0)]
     for flavour in ("ardupilot", "px4"):
@@ -266,6 +275,7 @@ def _intruders(table: TrackTable, own: OwnshipState) -> tuple[IntruderState, ...
     return table.picture(own.time_s).intruders(FRAME, own.time_s, own, time_s=own.time_s)
 
 
+@pytest.mark.fast
 def test_px4_avoidance_is_safe_as_px4_flies_it() -> None:
     """PX4 captures each waypoint's altitude at once: the uploaded avoidance, predicted the
     way PX4 flies it (knees at its climb/sink rate), is safe at every instant, and so is
@@ -282,6 +292,7 @@ def test_px4_avoidance_is_safe_as_px4_flies_it() -> None:
         assert separation.check(nodes, _intruders(table, own), SEP).safe, airframe.vertical
 
 
+@pytest.mark.fast
 def test_no_avoidance_below_the_floor_above_home() -> None:
     """Flying 60 m above home, head-on with one intruder level and one 180 m above:
     passing below both would be the short way, but nothing goes lower than home +
@@ -303,6 +314,7 @@ def test_no_avoidance_below_the_floor_above_home() -> None:
     assert min(alts) >= HOME.alt_msl_m + 30.0 - 0.01, alts
 
 
+@pytest.mark.fast
 def test_wind_sets_node_times_and_airspeeds() -> None:
     """In 6 m/s of head wind the plan is timed at the ground speed the cruise airspeed
     gives, and every leg is commanded as the airspeed that flies it, inside the limits."""
@@ -319,6 +331,7 @@ def test_wind_sets_node_times_and_airspeeds() -> None:
     assert all(abs(a - SPEED) < 0.15 * SPEED for a in air[:-1])  # ~cruise, not ground speed
 
 
+@pytest.mark.fast
 def test_restore_waits_for_a_clear_route_and_shutdown_leaves_the_avoidance() -> None:
     g = _guardian()
     table = TrackTable()
@@ -341,6 +354,7 @@ def test_restore_waits_for_a_clear_route_and_shutdown_leaves_the_avoidance() -> 
     assert stop.action == "restore" and stop.mission == _mission()
 
 
+@pytest.mark.fast
 def test_watch_reports_high_then_clear_once() -> None:
     g = _guardian()
     table = TrackTable()
@@ -357,6 +371,7 @@ def test_watch_reports_high_then_clear_once() -> None:
     assert d3.watch == ()  # reported clear once
 
 
+@pytest.mark.fast
 def test_an_autopilot_that_holds_less_airspeed_than_told_is_timed_as_it_flies() -> None:
     """PX4's SIH plane holds 13.7 m/s when told 15: node times follow what it holds, and
     the commands ask for what gives the planned ground speed in spite of it."""
@@ -385,6 +400,7 @@ def test_a_conflict_on_the_final_approach_is_still_planned() -> None:
     assert "no operator waypoint ahead" not in d.reason
 
 
+@pytest.mark.fast
 def test_conflicts_is_the_ticks_route_check_alone() -> None:
     g = _guardian()
     table = TrackTable()

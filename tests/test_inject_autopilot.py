@@ -136,6 +136,7 @@ def test_injector_places_traffic_on_the_live_mission_leg(flavour: Flavour) -> No
     asyncio.run(asyncio.wait_for(main(), 60.0))
 
 
+@pytest.mark.fast
 def test_leg_course_picks_the_leg_being_flown() -> None:
     mission = Mission.of(waypoint_items([WP1, WP2]))
     here = GlobalPosition(

@@ -140,6 +140,7 @@ def check_velocity(frame: PathFrame, r: TrafficReport, truth: IntruderState, tol
     assert abs(r.vertical_speed_mps - truth.velocity_mps[2]) < max(tol, 0.011)
 
 
+@pytest.mark.fast
 def test_perfect_reports_arrive_at_the_true_positions(scenario_file: Path) -> None:
     async def main() -> tuple[Receiver, Injector]:
         rx = await receiver()
@@ -236,6 +237,7 @@ def test_rate_and_time_scale(scenario_file: Path) -> None:
     assert float(np.median(gaps)) == pytest.approx(0.1, abs=0.03)  # 1 / (2 Hz x 5)
 
 
+@pytest.mark.fast
 def test_not_simulated_clears_the_flag(scenario_file: Path) -> None:
     async def main() -> Receiver:
         rx = await receiver()
@@ -353,6 +355,7 @@ def test_origin_from_ownship_on_the_same_link(scenario_file: Path) -> None:
     check_ownship_placement(fake.reports, inj, 1500.0)
 
 
+@pytest.mark.fast
 def test_origin_from_ownship_on_a_separate_link(scenario_file: Path) -> None:
     async def main() -> tuple[Receiver, Injector]:
         rx = await receiver()
@@ -380,6 +383,7 @@ def test_origin_from_ownship_on_a_separate_link(scenario_file: Path) -> None:
     check_ownship_placement(rx.reports, inj, 1500.0)
 
 
+@pytest.mark.fast
 def test_ownship_never_heard_is_a_link_error(scenario_file: Path) -> None:
     async def main() -> None:
         silent = await receiver()  # hears our heartbeats, never answers
@@ -397,6 +401,7 @@ def test_ownship_never_heard_is_a_link_error(scenario_file: Path) -> None:
     asyncio.run(main())
 
 
+@pytest.mark.fast
 def test_bad_inputs_are_input_errors(scenario_file: Path) -> None:
     table3 = load_scenario(bundled_scenario_path("paper_table3"))
     with pytest.raises(ScenarioError, match="origin: missing"):
@@ -409,6 +414,7 @@ def test_bad_inputs_are_input_errors(scenario_file: Path) -> None:
         Injector(load_scenario(scenario_file), "udpout:127.0.0.1:9", time_scale=-1.0)
 
 
+@pytest.mark.fast
 def test_placement_from_an_origin_off_the_start(tmp_path: Path) -> None:
     """A scenario whose start is not at its origin and whose path is not along y."""
     text = SCENARIO.replace(
@@ -508,6 +514,7 @@ def test_cli_ctrl_c_is_a_clean_exit(scenario_file: Path) -> None:
     assert "Traceback" not in err
 
 
+@pytest.mark.fast
 def test_cli_bad_input_exits_2() -> None:
     proc = _cli("paper_table3", "--to", "udpout:127.0.0.1:9", "--duration", "1")
     _out, err = proc.communicate(timeout=30)
@@ -518,6 +525,7 @@ def test_cli_bad_input_exits_2() -> None:
     assert proc.returncode == 2 and "--to" in err
 
 
+@pytest.mark.fast
 def test_a_seed_reproduces_the_noisy_stream(scenario_file: Path) -> None:
     async def once(seed: int) -> list[TrafficReport]:
         rx = await receiver()

@@ -39,6 +39,7 @@ def _fly(watch: LegWatch, seconds: float, *, vd: float = 0.0, t0: float = 0.0) -
     return t
 
 
+@pytest.mark.fast
 def test_level_past_the_take_off_for_the_hold_time_is_on_the_leg() -> None:
     w = LegWatch(hold_s=10.0)
     w.feed(ARMED_AUTO, 0.0)
@@ -49,6 +50,7 @@ def test_level_past_the_take_off_for_the_hold_time_is_on_the_leg() -> None:
     assert w.on_leg(t - 0.5)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     "heartbeat,seq,vd,speed",
     [
@@ -70,6 +72,7 @@ def test_not_on_a_leg(heartbeat: Heartbeat, seq: int, vd: float, speed: float) -
     assert not w.on_leg(10.0)
 
 
+@pytest.mark.fast
 def test_a_climb_in_between_starts_the_hold_again() -> None:
     w = LegWatch(hold_s=5.0)
     w.feed(ARMED_AUTO, 0.0)

@@ -30,6 +30,7 @@ C = Source(transport="udp", address="127.0.0.1", port=7000)
 # --------------------------------------------------------------------------- pure rules
 
 
+@pytest.mark.fast
 def test_the_first_autopilot_heartbeat_binds_and_other_frames_do_not() -> None:
     b = AutopilotBinding(T)
     assert b.claim(A, 0.0, heartbeat=False) is Verdict.UNBOUND and b.bound is None
@@ -38,6 +39,7 @@ def test_the_first_autopilot_heartbeat_binds_and_other_frames_do_not() -> None:
     assert b.conflict is None
 
 
+@pytest.mark.fast
 def test_another_source_while_the_bound_one_is_live_is_a_conflict_until_it_is_silent() -> None:
     b = AutopilotBinding(T)
     b.claim(A, 0.0, heartbeat=True)
@@ -53,6 +55,7 @@ def test_another_source_while_the_bound_one_is_live_is_a_conflict_until_it_is_si
     assert b.expire(2.22) and b.conflict is None
 
 
+@pytest.mark.fast
 def test_rebinding_needs_the_bound_source_silent_and_a_fresh_claimant() -> None:
     b = AutopilotBinding(T)
     b.claim(A, 0.0, heartbeat=True)
@@ -71,6 +74,7 @@ def test_rebinding_needs_the_bound_source_silent_and_a_fresh_claimant() -> None:
     assert c.claim(A, 1.5, heartbeat=True) is Verdict.CONFLICT and c.bound == C
 
 
+@pytest.mark.fast
 def test_two_claimants_with_nothing_bound_bind_neither() -> None:
     b = AutopilotBinding(T)
     assert b.claim(A, 0.0, heartbeat=False) is Verdict.UNBOUND
@@ -84,6 +88,7 @@ def test_two_claimants_with_nothing_bound_bind_neither() -> None:
     assert b.claim(B, 2.11, heartbeat=True) is Verdict.DELIVER and b.bound == B
 
 
+@pytest.mark.fast
 def test_a_flood_of_sources_keeps_the_binding_and_bounded_reports() -> None:
     b = AutopilotBinding(T)
     b.claim(A, 0.0, heartbeat=True)
@@ -97,6 +102,7 @@ def test_a_flood_of_sources_keeps_the_binding_and_bounded_reports() -> None:
     assert b.conflict.source.port == 1024 + 999
 
 
+@pytest.mark.fast
 def test_sources_say_where_they_are() -> None:
     assert str(A) == "udp 127.0.0.1:5000"
     assert str(Source(transport="udp", address="127.0.0.1", port=1, link_id=3)).endswith(
@@ -307,6 +313,7 @@ def test_a_spoofer_that_outlives_the_autopilot_waits_a_fresh_period(peer: Any) -
     run(body, heartbeat_period_s=None, heartbeat_timeout_s=timeout_s, home_request_period_s=None)
 
 
+@pytest.mark.fast
 def test_on_a_signed_link_the_signature_link_id_is_part_of_the_source(peer: Any) -> None:
     """Behind a router both senders share one address: the signature tells them apart."""
     router = peer()

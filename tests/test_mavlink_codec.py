@@ -36,6 +36,8 @@ from sepassured.model.events import (
     WindEstimate,
 )
 
+pytestmark = pytest.mark.fast
+
 KEY = bytes(range(32))
 
 

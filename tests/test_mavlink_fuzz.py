@@ -10,6 +10,7 @@ import socket
 from collections.abc import Sequence
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -190,6 +191,7 @@ def test_random_report_values_never_admit_an_invalid_track(
     assert sum(table.counters.values()) >= 1
 
 
+@pytest.mark.fast
 def test_link_survives_a_storm_of_garbage_datagrams() -> None:
     rng = random.Random(1234)
     good = mav.MAVLink(None, srcSystem=42, srcComponent=156)

@@ -24,6 +24,8 @@ from sepassured.model.events import (
     TrafficReport,
 )
 
+pytestmark = pytest.mark.fast
+
 
 def test_udpin_both_directions_and_autopilot_pick() -> None:
     ap, rx, other = Peer(1, 1), Peer(42, 156), Peer(7, 1)

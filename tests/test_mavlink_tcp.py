@@ -8,6 +8,7 @@ import random
 import socket
 from typing import Any
 
+import pytest
 from mavpeer import Packer, next_event, pending, run, types
 
 from sepassured.mavlink.binding import Source
@@ -94,6 +95,7 @@ def free_port() -> int:
         return port
 
 
+@pytest.mark.fast
 def test_tcp_client_both_directions_and_reconnect_after_the_peer_drops() -> None:
     async def main() -> Link:
         ap = await Server().start()
@@ -143,6 +145,7 @@ def test_tcp_client_both_directions_and_reconnect_after_the_peer_drops() -> None
     assert link.counters["reopened"] == 1 and "closed by the peer" in link.last_error
 
 
+@pytest.mark.fast
 def test_tcp_client_retries_until_the_server_is_there() -> None:
     port = free_port()
 
@@ -229,6 +232,7 @@ def test_tcp_server_binds_one_connection_and_answers_only_it() -> None:
     assert link.counters["conflicting_autopilot"] == 2
 
 
+@pytest.mark.fast
 def test_tcp_server_refuses_connections_over_its_limit() -> None:
     async def body(link: Link) -> None:
         assert link.local_address is not None

@@ -77,6 +77,7 @@ def _run(coro: Callable[[], Awaitable[None]]) -> None:
     asyncio.run(asyncio.wait_for(coro(), 60.0))
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_download_gives_the_operator_mission_in_the_neutral_view(flavour: Flavour) -> None:
     async def main() -> None:
@@ -162,6 +163,7 @@ def test_upload_sets_one_current_item_and_the_aircraft_flies_the_new_mission(
     _run(main)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_refused_upload_keeps_the_previous_mission_and_is_reported(flavour: Flavour) -> None:
     async def main() -> None:
@@ -196,6 +198,7 @@ def test_refused_upload_keeps_the_previous_mission_and_is_reported(flavour: Flav
     _run(main)
 
 
+@pytest.mark.fast
 def test_mission_too_large_for_the_autopilot_is_refused() -> None:
     async def main() -> None:
         cfg = _config("px4", max_mission_items=5)
@@ -216,6 +219,7 @@ def test_mission_too_large_for_the_autopilot_is_refused() -> None:
     _run(main)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_set_current_moves_the_aircraft_on(flavour: Flavour) -> None:
     async def main() -> None:
@@ -232,6 +236,7 @@ def test_set_current_moves_the_aircraft_on(flavour: Flavour) -> None:
     _run(main)
 
 
+@pytest.mark.fast
 def test_upload_arguments_are_checked_before_anything_is_sent() -> None:
     async def main() -> None:
         async with (
@@ -271,6 +276,7 @@ def test_no_autopilot_is_a_mission_error_after_the_timeout() -> None:
         sock.close()
 
 
+@pytest.mark.fast
 def test_bad_url_is_a_mission_error() -> None:
     async def main() -> None:
         adapter = MavsdkMissionAdapter("carrier-pigeon://nowhere", settings=_settings())
@@ -370,6 +376,7 @@ def test_lost_uploads_time_out_are_retried_and_reported() -> None:
     _run(main)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("ports", ["one port", "two ports"])
 def test_mavsdk_and_a_pymavlink_link_share_the_autopilot(ports: str) -> None:
     async def main() -> None:
@@ -393,6 +400,7 @@ def test_mavsdk_and_a_pymavlink_link_share_the_autopilot(ports: str) -> None:
     _run(main)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_flavour_detected_while_another_component_of_the_system_heartbeats(
     flavour: Flavour,

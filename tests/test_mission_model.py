@@ -23,6 +23,8 @@ from sepassured.model.missions import (
 )
 from sepassured.testing import FakeMissionUploader
 
+pytestmark = pytest.mark.fast
+
 
 def _wps() -> list[Waypoint]:
     return [

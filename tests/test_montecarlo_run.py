@@ -32,6 +32,7 @@ TINY = MonteCarloConfig(
 )
 
 
+@pytest.mark.fast
 def test_encounters_are_random_but_reproducible_from_the_seed() -> None:
     cfg = MonteCarloConfig(encounters=40, seed=3, manoeuvre_probability=0.5)
     encs = [make_encounter(cfg.seed, i, cfg) for i in range(cfg.encounters)]
@@ -107,6 +108,7 @@ def test_dask_local_cluster_gives_the_process_pool_results() -> None:
     ]
 
 
+@pytest.mark.fast
 def test_cli_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "mc.json"
     code = cli.main(
@@ -140,6 +142,7 @@ def test_cli_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert round(again.runs["none"].los_seconds, 4) == enc["runs"]["none"]["los_seconds"]
 
 
+@pytest.mark.fast
 def test_bad_input_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["montecarlo", "--encounters", "0"]) == cli.EXIT_BAD_INPUT
     assert "encounters: expected >= 1" in capsys.readouterr().err

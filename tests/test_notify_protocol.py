@@ -48,6 +48,7 @@ def abstract_listener() -> Iterator[tuple[str, socket.socket]]:
     sock.close()
 
 
+@pytest.mark.fast
 def test_ready_status_watchdog_stopping_arrive_as_datagrams(
     path_listener: tuple[str, socket.socket],
 ) -> None:
@@ -69,6 +70,7 @@ def test_ready_status_watchdog_stopping_arrive_as_datagrams(
     ]
 
 
+@pytest.mark.fast
 @linux_only
 def test_abstract_namespace_socket(abstract_listener: tuple[str, socket.socket]) -> None:
     address, listener = abstract_listener
@@ -80,6 +82,7 @@ def test_abstract_namespace_socket(abstract_listener: tuple[str, socket.socket])
     notifier.close()
 
 
+@pytest.mark.fast
 def test_sender_is_this_process(path_listener: tuple[str, socket.socket]) -> None:
     """systemd attributes a message by the sender's credentials (NotifyAccess=main)."""
     address, listener = path_listener
@@ -95,6 +98,7 @@ def test_sender_is_this_process(path_listener: tuple[str, socket.socket]) -> Non
     notifier.close()
 
 
+@pytest.mark.fast
 def test_status_is_one_bounded_line(path_listener: tuple[str, socket.socket]) -> None:
     address, listener = path_listener
     notifier = Notifier(address)
@@ -107,6 +111,7 @@ def test_status_is_one_bounded_line(path_listener: tuple[str, socket.socket]) ->
     notifier.close()
 
 
+@pytest.mark.fast
 def test_unset_notify_socket_is_a_noop() -> None:
     notifier = Notifier.from_environ({})
     assert not notifier.enabled
@@ -118,10 +123,12 @@ def test_unset_notify_socket_is_a_noop() -> None:
     notifier.close()
 
 
+@pytest.mark.fast
 def test_empty_notify_socket_is_a_noop() -> None:
     assert not Notifier.from_environ({"NOTIFY_SOCKET": ""}).ready()
 
 
+@pytest.mark.fast
 def test_unsupported_address_disables_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
     with caplog.at_level(logging.WARNING, logger="sepassured.notify"):
         notifier = Notifier("vsock:2:1234")
@@ -130,6 +137,7 @@ def test_unsupported_address_disables_with_a_warning(caplog: pytest.LogCaptureFi
     assert "absolute path or @abstract-name" in caplog.text
 
 
+@pytest.mark.fast
 def test_missing_socket_returns_false_and_warns_once(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -142,6 +150,7 @@ def test_missing_socket_returns_false_and_warns_once(
     notifier.close()
 
 
+@pytest.mark.fast
 def test_full_socket_never_blocks(tmp_path: Path) -> None:
     """A manager that stops reading must not hang the event loop."""
     path = str(tmp_path / "full")
@@ -155,6 +164,7 @@ def test_full_socket_never_blocks(tmp_path: Path) -> None:
     notifier.close()
 
 
+@pytest.mark.fast
 def test_unset_removes_the_variables(path_listener: tuple[str, socket.socket]) -> None:
     address, listener = path_listener
     env = {"NOTIFY_SOCKET": address, "WATCHDOG_USEC": "4000000", "KEEP": "1"}
@@ -166,6 +176,7 @@ def test_unset_removes_the_variables(path_listener: tuple[str, socket.socket]) -
     notifier.close()
 
 
+@pytest.mark.fast
 def test_socket_address_forms() -> None:
     assert socket_address("/run/systemd/notify") == "/run/systemd/notify"
     assert socket_address("@abc") == b"\0abc"
@@ -174,6 +185,7 @@ def test_socket_address_forms() -> None:
             socket_address(bad)
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     ("env", "expected"),
     [
@@ -192,6 +204,7 @@ def test_watchdog_usec_parsing(env: dict[str, str], expected: float | None) -> N
     assert watchdog_interval_s(env, pid=4242) == expected
 
 
+@pytest.mark.fast
 def test_watchdog_pid_defaults_to_this_process() -> None:
     env = {"WATCHDOG_USEC": "3000000", "WATCHDOG_PID": str(os.getpid())}
     assert watchdog_interval_s(env) == 3.0
@@ -242,11 +255,13 @@ def drain(sock: socket.socket) -> list[bytes]:
     return out
 
 
+@pytest.mark.fast
 def test_run_watchdog_returns_without_a_watchdog() -> None:
     asyncio.run(asyncio.wait_for(Notifier("@x").run_watchdog(), timeout=1.0))
     asyncio.run(asyncio.wait_for(Notifier(None, watchdog_interval_s=1.0).run_watchdog(), 1.0))
 
 
+@pytest.mark.fast
 @linux_only
 @pytest.mark.skipif(shutil.which("systemd-notify") is None, reason="systemd-notify not installed")
 def test_same_datagram_as_systemd_notify(abstract_listener: tuple[str, socket.socket]) -> None:

@@ -69,6 +69,7 @@ def _crosser_and_climber() -> tuple[IntruderState, IntruderState]:
     return a, b
 
 
+@pytest.mark.fast
 def test_a_3d_candidate_solves_what_no_single_axis_can() -> None:
     a, b = _crosser_and_climber()
     assert plan(_request([a, b], three_d="off")).status == "infeasible"
@@ -88,6 +89,7 @@ def test_a_3d_candidate_solves_what_no_single_axis_can() -> None:
     assert max(abs(n.x_m) for n in result.nodes) > 100
 
 
+@pytest.mark.fast
 def test_fallback_leaves_the_paper_scenarios_alone() -> None:
     for name in ("paper_table1", "paper_table3"):
         req = load_scenario(bundled_scenario_path(name)).to_request()
@@ -97,6 +99,7 @@ def test_fallback_leaves_the_paper_scenarios_alone() -> None:
         assert not any(c.axis == "3d" for c in result.candidates)
 
 
+@pytest.mark.fast
 def test_off_and_always() -> None:
     a, _ = _crosser_and_climber()
     assert not any(c.axis == "3d" for c in plan(_request([a], three_d="off")).candidates)
@@ -151,6 +154,7 @@ def test_every_3d_candidate_is_safe_and_flyable(seed: int, count: int, buffers: 
     note(f"{solved} solved")
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("seed", [345, 386, 387, 389])
 def test_band_rows_keep_the_other_axis_clear(seed: int) -> None:
     """Encounters in which a 3-D candidate solved without its band rows loses separation
@@ -164,6 +168,7 @@ def test_band_rows_keep_the_other_axis_clear(seed: int) -> None:
         assert separation.check(nodes, req.intruders, req.separation).safe
 
 
+@pytest.mark.fast
 def test_other_speeds_when_the_end_is_taken() -> None:
     """An intruder overtaking on the ownship's own track reaches the end waypoint just as
     the ownship would: at the nominal speed every candidate is infeasible (the end node
@@ -193,6 +198,7 @@ def test_other_speeds_when_the_end_is_taken() -> None:
     assert "vertical-above@0.8x" in names and "vertical-above" in names
 
 
+@pytest.mark.fast
 def test_the_margin_ladder_plans_wide_when_it_can() -> None:
     a, _ = _crosser_and_climber()
     req = replace(_request([a]), settings=replace(_request([]).settings, margins=(1.3,)))
@@ -212,6 +218,7 @@ def test_the_margin_ladder_plans_wide_when_it_can() -> None:
         PlannerSettings(margins=(0.9,))
 
 
+@pytest.mark.fast
 def test_relaxed_minima_only_when_nothing_buffered_is_safe() -> None:
     """The guardian's order: every stage against the buffered volumes (the nine, 3-D,
     other speeds), and only then against the bare minima."""

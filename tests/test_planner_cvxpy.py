@@ -30,6 +30,7 @@ def _objective(values: npt.NDArray[np.float64]) -> float:
     return float(np.sum(np.diff(values) ** 2))
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     ("name", "req"), list(_requests()), ids=lambda v: v if isinstance(v, str) else ""
 )

@@ -17,6 +17,8 @@ from sepassured.planner import plan
 from sepassured.scenario import bundled_scenario_path, load_scenario
 from sepassured.units import FT_M
 
+pytestmark = pytest.mark.fast
+
 GOLDEN = Path(__file__).parent / "golden"
 REGEN = os.environ.get("SEPASSURED_REGEN_GOLDEN") == "1"
 REGEN_HINT = (

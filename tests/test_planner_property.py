@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from hypothesis import event, given, note
 from hypothesis import strategies as st
 from oracle import Knots, plan_min_ratio
@@ -117,6 +118,7 @@ def test_uncertainty_buffers_keep_plans_safe(req: PlanRequest, k: float) -> None
     _assert_plan_honest(plan(req), req)
 
 
+@pytest.mark.fast
 def test_horizontal_plan_when_vertical_is_closed() -> None:
     """A floor and ceiling that leave no vertical room force a horizontal avoidance."""
     t_c = 900.0  # it crosses the nominal path exactly where the ownship is then
@@ -140,6 +142,7 @@ def test_horizontal_plan_when_vertical_is_closed() -> None:
     assert np.all(np.abs(speeds - 1) <= req.settings.speed_tolerance + 1e-12)
 
 
+@pytest.mark.fast
 def test_fast_intruder_between_nodes_is_avoided() -> None:
     """A 250-kt intruder that crosses the path between two node times: constraining only
     the nodes would fly through it; the plan keeps separation at every instant."""
@@ -170,6 +173,7 @@ def test_fast_intruder_between_nodes_is_avoided() -> None:
     _assert_safe(result, req)
 
 
+@pytest.mark.fast
 def test_intruder_on_the_end_node_is_infeasible_with_a_reason() -> None:
     parked = IntruderState(id="B", position_m=(0.0, LENGTH_M, ALT_M), velocity_mps=(0, 0, 0))
     req = PlanRequest(
@@ -184,6 +188,7 @@ def test_intruder_on_the_end_node_is_infeasible_with_a_reason() -> None:
     assert "intruder B is inside the separation volume of the end node" in result.reason
 
 
+@pytest.mark.fast
 def test_intruder_on_the_start_node_is_infeasible_with_a_reason() -> None:
     parked = IntruderState(id="S", position_m=(100.0, 0.0, ALT_M + 30), velocity_mps=(0, 0, 0))
     req = PlanRequest(
@@ -200,6 +205,7 @@ def test_intruder_on_the_start_node_is_infeasible_with_a_reason() -> None:
     )
 
 
+@pytest.mark.fast
 def test_no_intruders_gives_the_straight_line() -> None:
     req = PlanRequest(
         start_m=(0.0, 0.0, ALT_M),

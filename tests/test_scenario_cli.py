@@ -36,6 +36,7 @@ def _write(tmp_path: Path, doc: Doc | str, name: str = "s.yaml") -> Path:
     return p
 
 
+@pytest.mark.fast
 def test_plan_json_contract_and_safety(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "plan.json"
     png = tmp_path / "plan.png"
@@ -95,6 +96,7 @@ def test_plan_json_contract_and_safety(tmp_path: Path, capsys: pytest.CaptureFix
     assert "vertical-gap-above" in capsys.readouterr().out
 
 
+@pytest.mark.fast
 def test_rotated_scenario_frame_round_trips(tmp_path: Path) -> None:
     """A file whose path does not lie on +y is planned in the path frame and reported
     back in its own frame."""
@@ -124,6 +126,7 @@ def test_rotated_scenario_frame_round_trips(tmp_path: Path) -> None:
     assert got["nodes"][-1]["x"] == pytest.approx(doc["ownship"]["end"][0], abs=0.01)
 
 
+@pytest.mark.fast
 def test_infeasible_exit_code_and_reason(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -198,6 +201,7 @@ def test_bad_scenarios_exit_2_naming_file_key_and_problem(
     assert str(path) in err and message in err, err
 
 
+@pytest.mark.fast
 def test_unreadable_and_malformed_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plan", str(tmp_path / "missing.yaml")]) == 2
     assert "missing.yaml: no such file" in capsys.readouterr().err
@@ -206,6 +210,7 @@ def test_unreadable_and_malformed_files(tmp_path: Path, capsys: pytest.CaptureFi
     assert "broken.yaml: not valid YAML: line 2 column 1" in capsys.readouterr().err
 
 
+@pytest.mark.fast
 def test_duplicate_keys_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """yaml.safe_load keeps the last of two keys silently; a scenario refuses them."""
     text = TABLE1.read_text().replace("  nodes: 80", "  nodes: 80\n  nodes: 40")

@@ -19,6 +19,8 @@ from sepassured.model.plan import IntruderState, PlannerSettings, PlanRequest, S
 from sepassured.model.tracks import TrafficConfig
 from sepassured.schema import LENGTH, FieldError, Meta, check, describe, field_specs
 
+pytestmark = pytest.mark.fast
+
 
 @frozen
 class _Sample:

@@ -10,6 +10,8 @@ from oracle import min_ratio
 from sepassured import separation
 from sepassured.model.plan import IntruderState, Node, Separation
 
+pytestmark = pytest.mark.fast
+
 SEP = Separation(horizontal_m=1000.0, vertical_m=150.0)
 
 

@@ -40,6 +40,7 @@ def _fly(ac: Aircraft, seconds: float, dt: float = 0.1) -> list[AircraftState]:
     return out
 
 
+@pytest.mark.fast
 def test_turn_respects_bank_limit_and_turn_rate() -> None:
     limits = AircraftLimits(max_bank_deg=25.0)
     ac = _aircraft(heading_deg=0.0, limits=limits)
@@ -62,6 +63,7 @@ def test_turn_respects_bank_limit_and_turn_rate() -> None:
     assert max(abs(s.east_m) for s in states) < 2.6 * radius
 
 
+@pytest.mark.fast
 def test_climb_is_limited_by_flight_path_angle_and_rate() -> None:
     limits = AircraftLimits(max_climb_fpa_deg=8.0, max_climb_mps=5.0, max_sink_mps=4.0)
     ac = _aircraft(limits=limits)
@@ -83,6 +85,7 @@ def test_climb_is_limited_by_flight_path_angle_and_rate() -> None:
     assert min(s.climb_mps for s in _fly(down, 30.0)) >= -4.0 - 1e-9
 
 
+@pytest.mark.fast
 def test_route_flown_in_order_along_straight_legs_with_speed_changes() -> None:
     ac = _aircraft(heading_deg=0.0)
     route = [
@@ -128,6 +131,7 @@ def test_route_flown_in_order_along_straight_legs_with_speed_changes() -> None:
     assert math.hypot(s.east_m - 2000.0, s.north_m) < ac.limits.loiter_radius_m * 1.5
 
 
+@pytest.mark.fast
 def test_altitude_follows_the_leg_slope() -> None:
     ac = _aircraft()
     ac.fly_route([RoutePoint(east_m=0.0, north_m=4000.0, alt_msl_m=600.0)])  # 1.4 deg
@@ -137,6 +141,7 @@ def test_altitude_follows_the_leg_slope() -> None:
             assert abs(s.alt_msl_m - expected) < 3.0
 
 
+@pytest.mark.fast
 def test_wind_crab_keeps_the_track_and_ground_speed_command() -> None:
     ac = _aircraft(wind_enu_mps=(8.0, 0.0, 0.0))  # 8 m/s from the west
     ac.set_speed(25.0, ground=True)
@@ -148,6 +153,7 @@ def test_wind_crab_keeps_the_track_and_ground_speed_command() -> None:
     assert late[-1].heading_deg > 300.0  # crabbed into the wind (pointing west of north)
 
 
+@pytest.mark.fast
 def test_set_route_index_flies_direct_and_reports_nothing_skipped() -> None:
     ac = _aircraft()
     route = [
@@ -166,6 +172,7 @@ def test_set_route_index_flies_direct_and_reports_nothing_skipped() -> None:
     assert reached == [11]
 
 
+@pytest.mark.fast
 def test_on_ground_until_launched() -> None:
     state = AircraftState(
         time_s=0.0,
@@ -185,6 +192,7 @@ def test_on_ground_until_launched() -> None:
     assert ac.state.north_m > 150.0 and ac.state.alt_msl_m > 405.0
 
 
+@pytest.mark.fast
 def test_bad_input_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="max_bank_deg"):
         AircraftLimits(max_bank_deg=95.0)
@@ -250,6 +258,7 @@ def test_altitude_capture_on_the_first_leg_then_the_slope_px4() -> None:
     assert min(s.climb_mps for s in px4) >= -2.0 - 1e-9
 
 
+@pytest.mark.fast
 def test_small_altitude_changes_are_captured_not_sloped_arduplane() -> None:
     ac = _aircraft(navigation=Navigation(slope_min_m=15.0))
     ac.fly_route([RoutePoint(east_m=0.0, north_m=4000.0, alt_msl_m=510.0)])  # under 15 m
@@ -260,6 +269,7 @@ def test_small_altitude_changes_are_captured_not_sloped_arduplane() -> None:
     assert _alt_at(_fly(big, 60.0), 1000.0) == pytest.approx(510.0, abs=3.0)  # sloped
 
 
+@pytest.mark.fast
 def test_speed_commands_minimum_ground_speed_and_default() -> None:
     # A 10 m/s headwind (the air moves south) on a leg north.
     ac = _aircraft(wind_enu_mps=(0.0, -10.0, 0.0))
@@ -284,6 +294,7 @@ def test_speed_commands_minimum_ground_speed_and_default() -> None:
         SpeedCommand(kind=SpeedKind.AIRSPEED, speed_mps=-2.0)
 
 
+@pytest.mark.fast
 def test_continue_route_keeps_the_leg_in_progress() -> None:
     ac = _aircraft()
     old = RoutePoint(east_m=0.0, north_m=3000.0, alt_msl_m=500.0, tag=1)

@@ -255,6 +255,7 @@ def test_two_clients_on_one_port_and_forwarding_between_them() -> None:
     _run(main)
 
 
+@pytest.mark.fast
 def test_out_endpoint_streams_to_a_listening_client() -> None:
     async def main() -> None:
         loop = asyncio.get_running_loop()
@@ -297,6 +298,7 @@ def test_garbage_and_malformed_messages_change_only_counters() -> None:
     _run(main)
 
 
+@pytest.mark.fast
 def test_time_scale_runs_the_simulated_clock_faster() -> None:
     async def main() -> None:
         async with SimAutopilot(_cfg("px4", airborne=True, time_scale=10.0)) as ap:
@@ -314,6 +316,7 @@ def test_time_scale_runs_the_simulated_clock_faster() -> None:
     _run(main)
 
 
+@pytest.mark.fast
 def test_config_and_input_errors_are_clear() -> None:
     with pytest.raises(ValueError, match="flavour"):
         SimAutopilotConfig(flavour="inav")  # type: ignore[arg-type]

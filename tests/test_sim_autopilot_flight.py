@@ -132,6 +132,7 @@ def test_after_an_upload_px4_captures_the_altitude_and_arduplane_slopes(flavour:
     _run(main)
 
 
+@pytest.mark.fast
 def test_the_ideal_flight_model_slopes_on_px4_too() -> None:
     cfg = _config("px4", flight=FlightModel.IDEAL)
     ap = SimAutopilot(cfg)
@@ -294,6 +295,7 @@ def test_reboot_silences_the_link_and_comes_back_with_the_stored_mission(flavour
     _run(main)
 
 
+@pytest.mark.fast
 def test_arduplane_flies_its_loaded_item_while_an_upload_rewrites_the_mission() -> None:
     wps = [
         Waypoint(lat_deg=_north(4000.0 * k), lon_deg=HOME[1], alt_msl_m=500.0) for k in (1, 2, 3, 4)

@@ -89,6 +89,7 @@ EXPECTED = {
 CRUISE = {"ardupilot": "AIRSPEED_CRUISE", "px4": "FW_AIRSPD_TRIM"}
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_mavsdk_param_plugin_reads_the_airframe_and_a_set_changes_the_flight(
     flavour: Flavour,

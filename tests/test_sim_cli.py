@@ -91,6 +91,7 @@ def test_sim_autopilot_command_serves_mavsdk_and_prints_status(tmp_path: Path) -
             proc.communicate()
 
 
+@pytest.mark.fast
 def test_bad_arguments_exit_2_with_a_message(capsys: object, tmp_path: Path) -> None:
     assert main(["sim-autopilot", "--listen", "tcp://x:1"]) == 2
     assert main(["sim-autopilot", "--home", "47,8"]) == 2
@@ -104,6 +105,7 @@ def test_bad_arguments_exit_2_with_a_message(capsys: object, tmp_path: Path) -> 
     assert "missing: cannot read" in err and "--wind" in err and "SPEED@FROM_DEG" in err
 
 
+@pytest.mark.fast
 def test_wind_flight_model_and_parameter_names_from_the_command_line() -> None:
     parser = argparse.ArgumentParser()
     simautopilot._add(parser)

@@ -22,6 +22,8 @@ from sepassured.sim.missionstore import (
     px4_mission_id,
 )
 
+pytestmark = pytest.mark.fast
+
 GCS = (255, 190)
 OTHER = (42, 191)
 HOME = home_item(47.0, 8.0, 400.0)

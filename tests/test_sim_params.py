@@ -11,6 +11,8 @@ from sepassured.model.missions import Flavour
 from sepassured.sim.apconfig import SimAutopilotConfig
 from sepassured.sim.params import ArduPlaneNames, ParamStore, param_specs
 
+pytestmark = pytest.mark.fast
+
 
 def _store(flavour: Flavour, names: ArduPlaneNames = "4.7") -> ParamStore:
     cfg = SimAutopilotConfig(flavour=flavour, arduplane_params=names)

@@ -26,6 +26,7 @@ LEG = replace(
 )
 
 
+@pytest.mark.fast
 def test_wind_parses_as_pilots_say_it() -> None:
     w = Wind.parse("10@270")
     assert w.speed_mps == 10.0 and w.from_deg == 270.0
@@ -39,6 +40,7 @@ def test_wind_parses_as_pilots_say_it() -> None:
             Wind.parse(bad)
 
 
+@pytest.mark.fast
 def test_scripted_track_integrates_the_manoeuvre() -> None:
     i = IntruderState(id="A", position_m=(0.0, 0.0, 100.0), velocity_mps=(0.0, 20.0, 0.0))
     turn = Manoeuvre(intruder="A", start_s=10.0, duration_s=90.0, turn_rate_dps=2.0)
@@ -55,6 +57,7 @@ def test_scripted_track_integrates_the_manoeuvre() -> None:
     assert straight.state(50.0).position_m == pytest.approx((0.0, 1000.0, 100.0))
 
 
+@pytest.mark.fast
 def test_calm_and_windy_flights_keep_their_airspeed() -> None:
     calm = run(LEG, SimOptions(avoid=False))
     head = run(LEG, SimOptions(avoid=False, wind=Wind(speed_mps=5.0, from_deg=0.0)))
@@ -97,6 +100,7 @@ def test_a_given_track_is_what_is_reported_and_scored() -> None:
         TrueTrack(id="X", time_s=np.array([0.0, 0.0]), position_m=np.zeros((2, 3)))
 
 
+@pytest.mark.fast
 def test_the_clairvoyant_table_tells_the_true_future() -> None:
     """What the guardian asks of the clairvoyant table is each true track from now on, in
     the guardian's own frame: its predicted position at any later time is the truth's."""
@@ -130,6 +134,7 @@ def test_the_clairvoyant_table_tells_the_true_future() -> None:
     assert len(state.trajectories[0].times_s) < 40
 
 
+@pytest.mark.fast
 def test_the_clairvoyant_flies_past_a_turning_intruder() -> None:
     """An intruder that turns into the ownship's path after the guardian's straight-line
     prediction said it would pass: the clairvoyant, told the turn, keeps separation."""
@@ -146,6 +151,7 @@ def test_the_clairvoyant_flies_past_a_turning_intruder() -> None:
     assert clair.los_seconds == 0.0, clair.decisions
 
 
+@pytest.mark.fast
 def test_sim_cli_takes_a_wind(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from sepassured.cli import main
 

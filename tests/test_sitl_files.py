@@ -85,6 +85,7 @@ def test_config_passes_check_config(name: str) -> None:
     assert r.stdout.strip().endswith(": ok")
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name,flavour", [("ardupilot.yaml", "ardupilot"), ("px4.yaml", "px4")])
 def test_sitl_configs_listen_for_the_autopilot(name: str, flavour: str) -> None:
     cfg = load_config(SITL / name)
@@ -97,6 +98,7 @@ def test_sitl_configs_listen_for_the_autopilot(name: str, flavour: str) -> None:
     assert _port(cfg.mavlink.url) != _port(cfg.mavsdk.url)
 
 
+@pytest.mark.fast
 def test_try_it_config_matches_the_sim_autopilot_default_port() -> None:
     cfg = load_config(SITL / "sim-autopilot.yaml")
     assert _port(cfg.mavlink.url) == _port(DEFAULT_LISTEN)
@@ -112,6 +114,7 @@ def test_try_it_config_matches_the_sim_autopilot_default_port() -> None:
 # --------------------------------------------------------------------------- ports
 
 
+@pytest.mark.fast
 def test_ports_agree_between_scripts_configs_and_readme() -> None:
     readme = (SITL / "README.md").read_text()
     theirs = {"PX4_API_PORT", "PX4_CAMERA_LOCAL_PORT", "PX4_GIMBAL_LOCAL_PORT",
@@ -139,6 +142,7 @@ def test_ports_agree_between_scripts_configs_and_readme() -> None:
 # --------------------------------------------------------------------------- scenarios
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_scenario_loads_and_places_at_the_ownship(name: str) -> None:
     scenario = load_scenario(SITL / "scenarios" / name)
@@ -178,6 +182,7 @@ def test_scenario_is_a_conflict_that_the_planner_solves(name: str) -> None:
     assert "0.00 s in loss of separation" in r.stdout
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", ["zurich-north.waypoints", "cmac-north.waypoints"])
 def test_missions_load(name: str) -> None:
     items = read_wpl((SITL / "missions" / name).read_text(), source=name)
@@ -189,6 +194,7 @@ def test_missions_load(name: str) -> None:
 # --------------------------------------------------------------------------- parameters
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", PARAM_FILES)
 def test_parameter_files_have_no_duplicates(name: str) -> None:
     params = _params(SITL / name)
@@ -199,6 +205,7 @@ def test_parameter_files_have_no_duplicates(name: str) -> None:
         float(v)
 
 
+@pytest.mark.fast
 def test_parameter_values_the_readme_relies_on() -> None:
     ap = dict(_params(SITL / "ardupilot.parm"))
     assert ap["AVD_ENABLE"] == "0" and ap["ADSB_TYPE"] == "0" and ap["SYSID_THISMAV"] == "1"
@@ -213,6 +220,7 @@ def test_parameter_values_the_readme_relies_on() -> None:
 # --------------------------------------------------------------------------- scripts
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", SCRIPTS)
 def test_script_parses(name: str) -> None:
     r = subprocess.run(["bash", "-n", str(SITL / name)], capture_output=True, text=True)
@@ -223,6 +231,7 @@ def test_script_parses(name: str) -> None:
     assert "\nset -euo pipefail\n" in text
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("name", SCRIPTS)
 def test_script_is_shellcheck_clean(name: str) -> None:
     shellcheck = shutil.which("shellcheck")
@@ -249,6 +258,7 @@ def _run(cmd: list[str], env: dict[str, str] | None = None) -> subprocess.Comple
     )
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("v47", [False, True])
 def test_ardupilot_dry_run_prints_the_documented_commands(tmp_path: Path, v47: bool) -> None:
     ap = _fake_ardupilot(tmp_path, v47=v47)
@@ -287,6 +297,7 @@ def test_ardupilot_dry_run_prints_the_documented_commands(tmp_path: Path, v47: b
         assert boot["SYSID_THISMAV"] == "1" and boot["SR2_POSITION"] == "5"
 
 
+@pytest.mark.fast
 def test_ardupilot_inject_dry_run(tmp_path: Path) -> None:
     ap = _fake_ardupilot(tmp_path, v47=False)
     r = _run(
@@ -302,6 +313,7 @@ def test_ardupilot_inject_dry_run(tmp_path: Path) -> None:
     assert boot["ADSB_TYPE"] == "0" and "SIM_ADSB_COUNT" not in boot
 
 
+@pytest.mark.fast
 def test_px4_dry_run_prints_the_documented_commands(tmp_path: Path) -> None:
     px4 = tmp_path / "PX4-Autopilot"
     px4.mkdir()
@@ -338,6 +350,7 @@ def test_px4_dry_run_prints_the_documented_commands(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     "bad", [["--traffic", "sometimes"], ["--param-names", "4.2"], ["--frobnicate"]]
 )
@@ -347,6 +360,7 @@ def test_ardupilot_script_rejects_bad_options(tmp_path: Path, bad: list[str]) ->
     assert "run-ardupilot.sh:" in r.stderr
 
 
+@pytest.mark.fast
 def test_scripts_need_a_checkout(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("ARDUPILOT_DIR", "PX4_DIR")}
     for script in SCRIPTS:
@@ -425,6 +439,7 @@ def test_ardupilot_script_stops_every_child(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- README
 
 
+@pytest.mark.fast
 def test_readme_mentions_only_files_that_exist() -> None:
     readme = (SITL / "README.md").read_text()
     # repository paths: sitl/... not inside another path (build/sitl/bin/arduplane)
@@ -538,6 +553,7 @@ def test_px4_script_configures_px4_once_it_answers_then_stops_everything(tmp_pat
     assert not [n for n, p in children.items() if _pid_alive(p)], out
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_port_offset_moves_every_port_of_ours_and_the_daemon_config(
     tmp_path: Path, script: str
@@ -584,6 +600,7 @@ def test_ardupilot_script_fails_loudly_when_sitl_does_not_come_up(tmp_path: Path
     assert "run --config" not in r.stdout  # the daemon never started
 
 
+@pytest.mark.fast
 def test_the_47_parameter_file_is_the_46_one_renamed() -> None:
     """sitl/ardupilot-4.7.parm holds the settings of sitl/ardupilot.parm under the 4.7
     names (SYSID_THISMAV -> MAV_SYSID, SRn_* -> MAV<n+1>_*), nothing more or less."""

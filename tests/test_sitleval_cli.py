@@ -91,6 +91,7 @@ def test_bad_input_is_one_line_and_exit_2(
     assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.fast
 def test_a_scenario_with_a_bad_key_names_file_and_key(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text((SITL / "scenarios" / "sitl_head_on.yaml").read_text() + "colour: red\n")
@@ -101,6 +102,7 @@ def test_a_scenario_with_a_bad_key_names_file_and_key(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- launches
 
 
+@pytest.mark.fast
 def test_wind_parses_speed_and_the_direction_it_blows_from() -> None:
     assert Wind.parse("8@90") == Wind(speed_mps=8.0, from_deg=90.0)
     assert Wind.parse(" 5.5 @ -90 ").from_deg == 270.0
@@ -109,6 +111,7 @@ def test_wind_parses_speed_and_the_direction_it_blows_from() -> None:
         Wind.parse("fast")
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     "names,kit",
     [(b"MAV_SYSID\0", "ardupilot-4.7.parm"), (b"SYSID_THISMAV\0MAV_SYSID\0", "ardupilot.parm")],
@@ -138,6 +141,7 @@ def test_arduplane_launch_starts_the_binary_with_the_kit_for_its_version(
     assert "SIM_WIND_SPD 8\nSIM_WIND_DIR 270\n" in boot
 
 
+@pytest.mark.fast
 def test_px4_launch_is_px4_d_in_the_run_directory_then_the_links(tmp_path: Path) -> None:
     binary = _fake_px4(tmp_path)
     run = tmp_path / "run"
@@ -159,6 +163,7 @@ def test_px4_launch_is_px4_d_in_the_run_directory_then_the_links(tmp_path: Path)
     assert {Path(c[0]).name for c in launch.setup} == {"px4-param", "px4-mavlink"}
 
 
+@pytest.mark.fast
 def test_launches_refuse_a_binary_outside_a_build_tree(tmp_path: Path) -> None:
     lone = tmp_path / "arduplane"
     lone.write_bytes(b"MAV_SYSID\0")
@@ -180,6 +185,7 @@ def _at(leg_frame: object, x: float, y: float, alt: float, vd: float = 0.0) -> G
                           heading_deg=0.0)  # fmt: skip
 
 
+@pytest.mark.fast
 def test_the_operators_mission_and_its_leg() -> None:
     mission, leg = operator_mission(ARDUPLANE_HOME)
     assert [it.command for it in mission.items] == [MavCmd.NAV_TAKEOFF] + [MavCmd.NAV_WAYPOINT] * 4

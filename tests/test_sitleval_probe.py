@@ -13,6 +13,8 @@ from sepassured.model.events import GlobalPosition, MissionCurrent, VfrHud, Wind
 from sepassured.sitleval.probe import probe_report
 from sepassured.sitleval.recording import Recording
 
+pytestmark = pytest.mark.fast
+
 LAT, LON, COURSE = 47.4, 8.5, 0.0
 PX4 = {
     "FW_AIRSPD_TRIM": 15.0,

@@ -58,6 +58,7 @@ def test_waiting_for_a_line_of_a_process_that_exits_says_so(tmp_path: Path) -> N
     asyncio.run(main())
 
 
+@pytest.mark.fast
 def test_json_log_reads_complete_lines_as_they_come(tmp_path: Path) -> None:
     path = tmp_path / "daemon.log"
     log = JsonLog(path)

@@ -37,6 +37,8 @@ from sepassured.sitleval.table import table, timeline
 from sepassured.sitleval.tap import TapCommand, TapSetCurrent, TapUpload
 from sepassured.sitleval.track import clear_ahead
 
+pytestmark = pytest.mark.fast
+
 SITL = Path(__file__).resolve().parent.parent / "sitl"
 HEAD_ON = SITL / "scenarios" / "sitl_head_on.yaml"
 PARAMS = {

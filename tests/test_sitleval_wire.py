@@ -129,10 +129,12 @@ async def _tap_run() -> None:
     assert tap.record.frames[f"up:{mav.MAVLINK_MSG_ID_HEARTBEAT}"] == 1
 
 
+@pytest.mark.fast
 def test_the_tap_relays_unchanged_and_records_what_the_daemon_asks() -> None:
     asyncio.run(_tap_run())
 
 
+@pytest.mark.fast
 def test_message_ids_are_read_from_the_frame_headers() -> None:
     v2 = wire.parser(1, 1)
     att = mav.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0, 0, 0).pack(v2)
@@ -146,6 +148,7 @@ def test_message_ids_are_read_from_the_frame_headers() -> None:
     assert wire.message_ids(b"") == set()
 
 
+@pytest.mark.fast
 def test_opaque_id_absent_or_zero_is_none() -> None:
     m = wire.parser(1, 1)
     plain = mav.MAVLink_mission_ack_message(255, 190, 0, 0)
@@ -156,6 +159,7 @@ def test_opaque_id_absent_or_zero_is_none() -> None:
     assert wire.parse(wire.parser(2, 2), b"\xfd\x00garbage") == []
 
 
+@pytest.mark.fast
 def test_px4_integer_parameters_come_bytewise() -> None:
     m = wire.parser(1, 1)
     as_float = struct.unpack("<f", struct.pack("<i", 3))[0]

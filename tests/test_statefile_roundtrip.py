@@ -42,6 +42,7 @@ def _same(a: Mission, b: Mission) -> bool:
     return key(a) == key(b)
 
 
+@pytest.mark.fast
 def test_round_trip_keeps_every_value_exactly(tmp_path: Path) -> None:
     f = StateFile.in_dir(tmp_path)
     assert f.path == tmp_path / STATE_FILE_NAME
@@ -67,6 +68,7 @@ def test_round_trip_keeps_every_value_exactly(tmp_path: Path) -> None:
     assert again.replaced is None and again.replaced_rejoin_index is None
 
 
+@pytest.mark.fast
 def test_save_is_atomic_and_leaves_no_temporary_files(tmp_path: Path) -> None:
     f = StateFile(tmp_path / "deep" / "dir" / "state.json")  # directories are created
     f.save(SavedState(flavour="px4", operator=_mission(2)))
@@ -76,6 +78,7 @@ def test_save_is_atomic_and_leaves_no_temporary_files(tmp_path: Path) -> None:
     assert sorted(p.name for p in f.path.parent.iterdir()) == ["state.json"]
 
 
+@pytest.mark.fast
 def test_a_failed_save_keeps_the_old_file_and_names_the_path(tmp_path: Path) -> None:
     f = StateFile(tmp_path / "state.json")
     f.save(SavedState(flavour="px4", operator=_mission(2)))
@@ -87,6 +90,7 @@ def test_a_failed_save_keeps_the_old_file_and_names_the_path(tmp_path: Path) -> 
     assert f.path.read_bytes() == before
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     ("text", "key", "problem"),
     [
@@ -122,6 +126,7 @@ def test_bad_files_are_errors_naming_file_key_and_problem(
     assert err.source == str(f.path) and err.key == key and problem in err.problem
 
 
+@pytest.mark.fast
 def test_binary_garbage_is_an_error_and_quarantine_keeps_it(tmp_path: Path) -> None:
     f = StateFile(tmp_path / "state.json")
     f.path.write_bytes(b"\xff\xfe\x00garbage")
@@ -137,6 +142,7 @@ def test_binary_garbage_is_an_error_and_quarantine_keeps_it(tmp_path: Path) -> N
     assert second is not None and second != moved and moved.exists()  # both kept
 
 
+@pytest.mark.fast
 def test_unreadable_path_is_an_input_error(tmp_path: Path) -> None:
     (tmp_path / "state.json").mkdir()
     with pytest.raises(InputError, match="cannot read"):
@@ -144,6 +150,7 @@ def test_unreadable_path_is_an_input_error(tmp_path: Path) -> None:
     assert os.path.isdir(tmp_path / "state.json")
 
 
+@pytest.mark.fast
 def test_rejoin_index_outside_the_operators_mission_is_named(tmp_path: Path) -> None:
     f = StateFile(tmp_path / "state.json")
     f.save(SavedState(flavour="px4", operator=_mission(2)))
@@ -184,6 +191,7 @@ def test_a_hostile_file_is_an_input_error_and_can_be_quarantined(tmp_path: Path,
     assert f.load() is None  # the daemon starts afresh
 
 
+@pytest.mark.fast
 def test_the_big_integer_no_longer_overflows_in_float(tmp_path: Path) -> None:
     f = StateFile(tmp_path / "state.json")
     f.path.write_text(HOSTILE["a 10^400 integer"])

@@ -7,7 +7,11 @@ import configparser
 import re
 from pathlib import Path
 
+import pytest
+
 from sepassured.config import default_config
+
+pytestmark = pytest.mark.fast
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "raspberry-pi.md"
 

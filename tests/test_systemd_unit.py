@@ -48,6 +48,7 @@ def one(section: str, key: str) -> str:
     return values[0]
 
 
+@pytest.mark.fast
 def test_notify_service_with_watchdog_and_restart() -> None:
     assert one("Service", "Type") == "notify"
     assert one("Service", "NotifyAccess") == "main"
@@ -59,12 +60,14 @@ def test_notify_service_with_watchdog_and_restart() -> None:
     assert one("Install", "WantedBy") == "multi-user.target"
 
 
+@pytest.mark.fast
 def test_runs_the_daemon_on_the_etc_config() -> None:
     assert one("Service", "ExecStart") == f"sepassured run --config {DEFAULT_CONFIG_PATH}"
     assert one("Service", "ExecStartPre") == f"sepassured check-config {DEFAULT_CONFIG_PATH}"
     assert one("Service", "ConfigurationDirectory") == DEFAULT_CONFIG_PATH.parent.name
 
 
+@pytest.mark.fast
 def test_dedicated_user_and_state_directory() -> None:
     assert one("Service", "User") == "sepassured"
     assert one("Service", "SupplementaryGroups") == "dialout"
@@ -72,6 +75,7 @@ def test_dedicated_user_and_state_directory() -> None:
     assert Path("/var/lib") / one("Service", "StateDirectory") == default_config().service.state_dir
 
 
+@pytest.mark.fast
 def test_hardening() -> None:
     s = directives()["Service"]
     expected = {
@@ -94,6 +98,7 @@ def test_hardening() -> None:
     assert all(v.endswith(" rw") for v in s["DeviceAllow"])
 
 
+@pytest.mark.fast
 def test_loopback_only_matches_the_default_links() -> None:
     s = directives()["Service"]
     assert s["IPAddressDeny"] == ["any"]
@@ -142,6 +147,7 @@ def test_systemd_analyze_verify_catches_a_broken_unit(tmp_path: Path) -> None:
     assert "protect system value, ignoring: stricter" in result.stderr
 
 
+@pytest.mark.fast
 @needs_systemd_analyze
 def test_systemd_analyze_security_exposure(tmp_path: Path) -> None:
     assert SYSTEMD_ANALYZE is not None

@@ -13,6 +13,8 @@ from sepassured.sim import flood
 from sepassured.sim.flood import HEAD_ON_ICAO, Flood, head_on, ownship_at, real_reporter
 from sepassured.traffic import TrackTable, intruders, rank
 
+pytestmark = pytest.mark.fast
+
 FRAME = PathFrame.from_origin(47.0, 8.0, flood.ALT_M, 0.0)
 REAL_ID = f"{HEAD_ON_ICAO:06X}"
 

@@ -87,6 +87,7 @@ def test_our_own_transponder_is_found_and_ignored_once(
     assert table.counters[DropReason.OWN_TRANSPONDER] > 90
 
 
+@pytest.mark.fast
 def test_a_pressure_altitude_transponder_is_found_too() -> None:
     table, held = fly(own_truth, 3, seconds=40, altitude_type=AltitudeType.PRESSURE_QNH)
     assert not held[-1] and table.own_transponders == {OWN_ICAO}
@@ -141,6 +142,7 @@ def test_aircraft_passing_close_are_never_taken_for_the_ownship(case: str, seed:
     assert "own_transponder" not in table.counters
 
 
+@pytest.mark.fast
 def test_a_track_of_our_transponder_built_without_ownship_goes_once_it_is_back() -> None:
     table, _held = fly(own_truth, 1, seconds=30)
     assert table.own_transponders == {OWN_ICAO}

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import pytest
+
 from sepassured.mavlink.codec import MavCodec
 from sepassured.model.events import GlobalPosition, GnssFix, Heartbeat, HomePosition, StatusText
 from sepassured.model.tracks import OwnshipConfig
 from sepassured.ownship import OwnshipTracker
+
+pytestmark = pytest.mark.fast
 
 
 def pos(lat: float = 47.0, lon: float = 8.0, sysid: int = 1) -> GlobalPosition:

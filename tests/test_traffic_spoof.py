@@ -112,6 +112,7 @@ def test_a_spoofer_with_the_real_address_never_hides_the_real_intruder(
     assert "out_of_order" not in table.counters
 
 
+@pytest.mark.fast
 def test_two_real_aircraft_with_one_address_are_both_tracked() -> None:
     """A genuine clash: two aircraft 5 km apart transmit the same ICAO address."""
     cfg = TrafficConfig()

@@ -25,6 +25,8 @@ from sepassured.traffic import (
 )
 from sepassured.units import FT_M, KT_MPS
 
+pytestmark = pytest.mark.fast
+
 LAT0, LON0, ALT0 = 47.0, 8.0, 600.0
 FULL = (
     AdsbFlag.VALID_COORDS

@@ -86,6 +86,7 @@ def _heading(track: Track) -> float:
     return math.degrees(math.atan2(track.velocity_ned_mps[1], track.velocity_ned_mps[0]))
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("rate_dps", [3.0, -3.0])
 @pytest.mark.parametrize("seed", range(3))
 def test_a_standard_rate_turn_is_measured_and_its_heading_followed(
@@ -119,6 +120,7 @@ def test_a_standard_rate_turn_is_measured_and_its_heading_followed(
     assert all(tr.turn_rate_sigma_dps < 1.0 for k, tr in flags.items() if k > 20)
 
 
+@pytest.mark.fast
 def test_straight_tracks_in_the_table_stay_straight_and_carry_their_rate() -> None:
     table = TrackTable(DEFAULT)
     gen = AdsbGenerator(FRAME, AdsbErrorModel(), seed=11)
@@ -133,6 +135,7 @@ def test_straight_tracks_in_the_table_stay_straight_and_carry_their_rate() -> No
     assert all(tr.turn_rate_sigma_dps < 1.0 for tr in tracks)
 
 
+@pytest.mark.fast
 def test_too_slow_or_too_new_for_a_turn_rate() -> None:
     est = TurnEstimator()
     first = est.update(0.0, 40.0, 0.0, 1.5)

@@ -77,6 +77,7 @@ def _along(times: Array, positions: Array) -> Motion:
 # ----------------------------------------------------------------------------- model
 
 
+@pytest.mark.fast
 def test_trajectory_rejects_bad_knots() -> None:
     with pytest.raises(ValueError, match=r"trajectory\.times_s: expected at least 2 knots"):
         Trajectory(times_s=(0.0,), positions_m=((0, 0, 0),))
@@ -90,6 +91,7 @@ def test_trajectory_rejects_bad_knots() -> None:
         Trajectory(times_s=(0.0, 1.0), positions_m=((0, 0, 0), (1, 0)))  # type: ignore[arg-type]
 
 
+@pytest.mark.fast
 def test_trajectory_extends_straight_beyond_its_knots() -> None:
     tr = Trajectory(times_s=(10.0, 20.0, 30.0), positions_m=((0, 0, 0), (100, 0, 0), (100, 50, 0)))
     assert tr.position_at(15.0) == pytest.approx((50, 0, 0))
@@ -98,6 +100,7 @@ def test_trajectory_extends_straight_beyond_its_knots() -> None:
     assert tr.velocity_at(20.0) == pytest.approx((0, 5, 0))  # at a knot: the piece after
 
 
+@pytest.mark.fast
 def test_intruder_state_must_agree_with_its_trajectory() -> None:
     tr = Trajectory(times_s=(0.0, 10.0), positions_m=((0, 0, 0), (100, 0, 0)))
     ok = IntruderState.following("A", [tr], 5.0)
@@ -116,6 +119,7 @@ def test_intruder_state_must_agree_with_its_trajectory() -> None:
 # ----------------------------------------------------------------------------- checker
 
 
+@pytest.mark.fast
 def test_two_knot_trajectory_is_the_constant_velocity_intruder() -> None:
     nodes = (
         Node(t_s=0.0, x_m=0.0, y_m=0.0, z_m=0.0),
@@ -132,6 +136,7 @@ def test_two_knot_trajectory_is_the_constant_velocity_intruder() -> None:
     assert b.min_ratio == pytest.approx(a.min_ratio, abs=1e-9)
 
 
+@pytest.mark.fast
 def test_pads_widen_the_volume() -> None:
     nodes = (
         Node(t_s=0.0, x_m=0.0, y_m=0.0, z_m=0.0),
@@ -149,6 +154,7 @@ def test_pads_widen_the_volume() -> None:
 knot = st.tuples(st.floats(-4000, 4000), st.floats(-2000, 6000), st.floats(-300, 300))
 
 
+@pytest.mark.fast
 @given(
     st.lists(st.tuples(st.floats(-2000, 2000), st.floats(-200, 200)), min_size=2, max_size=5),
     st.lists(
@@ -269,6 +275,7 @@ def test_plans_against_trajectories_are_safe_at_every_instant(
         assert ratio >= 1.0, (ratio, t, j)
 
 
+@pytest.mark.fast
 def test_clairvoyant_plan_on_a_densely_sampled_track() -> None:
     """The clairvoyant use: the intruder's whole future sampled at 1 Hz (a turn through
     the ownship's path); the plan is safe against that very track."""
@@ -306,6 +313,7 @@ def _turner() -> tuple[Vec3, Vec3, float]:
     return p0, v0, 3.0
 
 
+@pytest.mark.fast
 def test_constant_velocity_prediction_misses_the_turn() -> None:
     p0, v0, turn = _turner()
     req = _request([IntruderState(id="T", position_m=p0, velocity_mps=v0)])
@@ -334,6 +342,7 @@ def test_turn_aware_prediction_avoids_the_turn(mode: PredictionMode) -> None:
         assert ratio >= 1.0, (trial_turn_s, ratio, t)
 
 
+@pytest.mark.fast
 def test_straight_tracks_are_left_alone() -> None:
     cv = IntruderState(id="S", position_m=(0, 0, 0), velocity_mps=(10, 0, 0))
     assert predict(cv, 0.05, 600.0) is cv
@@ -341,6 +350,7 @@ def test_straight_tracks_are_left_alone() -> None:
     assert flat.times_s == (0.0, 600.0) and flat.pad_h_m == 0.0
 
 
+@pytest.mark.fast
 def test_sigmas_survive_prediction() -> None:
     cv = IntruderState(
         id="S",
@@ -367,6 +377,7 @@ def _levelling(start: Vec3, velocity: Vec3, level_s: float) -> Motion:
     return at
 
 
+@pytest.mark.fast
 def test_level_off_hypothesis_covers_every_level_off_time() -> None:
     """Head-on, descending through the ownship's altitude: at constant velocity it is
     far below when they meet, so the straight path looks clear; but it may level off at

@@ -11,6 +11,8 @@ import pytest
 
 from sepassured.mavlink.url import DEFAULT_SERIAL_BAUD, Endpoint, parse_url
 
+pytestmark = pytest.mark.fast
+
 
 @pytest.mark.parametrize(
     ("text", "want"),

@@ -91,15 +91,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot:
         from sepassured.plot import plot_flight
 
-        plot_flight(
-            args.plot,
-            title=f"{scenario.name}: demo ({args.flavour}), seed {args.seed}",
-            flown=result.flown,
-            truth=result.truth,
-            separation=scenario.separation,
-            length_unit=lu,
-            length_m=k,
-        )
+        title = f"{scenario.name}: demo ({args.flavour}), seed {args.seed}"
+        plot_flight(args.plot, title, result, scenario)
         print(f"  plot: {args.plot}")
     ok = result.los_seconds == 0 and result.operator_restored
     return cli.EXIT_OK if ok else cli.EXIT_NEGATIVE

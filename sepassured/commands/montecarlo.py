@@ -13,7 +13,6 @@ Exit 0, or 2 on bad input.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -196,10 +195,9 @@ def _run(args: argparse.Namespace) -> int:
         for path in write_plots(args.plots, config, results):
             print(f"plot: {path}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         doc = to_json(config, results, rows, safe)
         doc["wall_s"] = round(wall, 3)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
         print(f"json: {args.json}")
     return cli.EXIT_OK
 

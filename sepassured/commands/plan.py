@@ -12,7 +12,6 @@ encounters, and what the extended candidate family finds that the nine miss.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -108,8 +107,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     result = plan(request)
     doc = plan_json(scenario, result)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
     lu = scenario.units.length
     print(
         f"{scenario.name}: {result.status}"

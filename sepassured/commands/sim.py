@@ -9,7 +9,6 @@ true tracks, continuous time), ``min_separation_ratio`` (< 1 is a loss of separa
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -110,8 +109,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     doc = sim_json(scenario, result)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
     lu = scenario.units.length
     print(
         f"{scenario.name}: {doc['los_seconds']:.2f} s in loss of separation, "
@@ -128,15 +126,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot:
         from sepassured.plot import plot_flight
 
-        plot_flight(
-            args.plot,
-            title=f"{scenario.name}: closed loop, seed {args.seed}",
-            flown=result.flown,
-            truth=result.truth,
-            separation=scenario.separation,
-            length_unit=lu,
-            length_m=LENGTH_UNITS_M[lu],
-        )
+        plot_flight(args.plot, f"{scenario.name}: closed loop, seed {args.seed}", result, scenario)
         print(f"  plot: {args.plot}")
     return cli.EXIT_OK if result.los_seconds == 0 else cli.EXIT_NEGATIVE
 

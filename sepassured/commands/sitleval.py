@@ -189,8 +189,7 @@ def _score(args: argparse.Namespace, path: Path) -> int:
     built = build(rec, scenario)
     doc = built.report
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
     if args.plot is not None and built.flight is not None and built.flight.t_s.size >= 2:
         title = f"{scenario.name} on {rec.flavour} SITL" + (
             f", wind {rec.wind}" if rec.wind else ""
@@ -231,8 +230,7 @@ def _probe_result(args: argparse.Namespace, rec: Any) -> int:
 
     doc = probe_report(rec)
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
     print(
         f"probe of {doc['autopilot']} {doc['autopilot_version']}: cruise "
         f"{doc['cruise_airspeed_mps']} m/s, wind from {doc['wind_messages']}"

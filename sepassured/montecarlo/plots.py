@@ -27,6 +27,7 @@ from sepassured.model.plan import Separation
 from sepassured.montecarlo.config import VARIANT_LABELS, MonteCarloConfig
 from sepassured.montecarlo.encounter import EncounterResult, base_scenario, fly, make_encounter
 from sepassured.montecarlo.stats import mover_ratio, wilson
+from sepassured.plot import save_figure
 from sepassured.units import FT_M
 
 SCATTER_VARIANTS = ("none", "sepassured", "clairvoyant", "reactive-perpendicular")
@@ -72,11 +73,7 @@ def plot_miss_distances(
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("VMD at CPA (ft, intruder above +)")
     axes[0][0].legend(loc="lower right", fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title, dpi=110, title_size=10)
 
 
 def running_ratio(
@@ -121,11 +118,7 @@ def plot_running_ratios(out: Path, results: Sequence[EncounterResult], title: st
             ax.set_title(f"{name} (95 % interval shaded)", fontsize=10)
             ax.grid(alpha=0.3, which="both")
         axes[1].legend(fontsize=7, loc="upper right")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title, dpi=110, title_size=10)
 
 
 def _example_index(results: Sequence[EncounterResult]) -> int:
@@ -174,11 +167,7 @@ def plot_example(
         for v, m in next(r for r in results if r.index == index).runs.items()
         if v in flights
     )
-    fig.suptitle(f"{title}: encounter {index} ({metrics})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, f"{title}: encounter {index} ({metrics})", dpi=110, title_size=10)
 
 
 def write_plots(

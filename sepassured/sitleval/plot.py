@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.patches import Circle, Rectangle
 
 from sepassured.model.plan import Node, Separation
+from sepassured.plot import save_figure
 from sepassured.sitleval.track import Tracks
 
 KIND_COLOURS = {"avoid": "tab:blue", "restore": "tab:green"}
@@ -100,9 +101,4 @@ def plot_run(
     for ax in (top, side, ratio_ax):
         ax.grid(True, alpha=0.3)
     top.legend(loc="upper left", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, title)
