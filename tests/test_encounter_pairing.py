@@ -68,7 +68,6 @@ def test_model_encounters_stay_inside_their_ranges(encounters: list[Encounter]) 
     assert speeds == {29, 40} and heights == {400, 1200}
 
 
-@pytest.mark.fast
 def test_without_avoidance_the_designed_closest_approach_happens(
     encounters: list[Encounter],
 ) -> None:

@@ -102,7 +102,6 @@ def test_an_autopilot_restart_that_lost_the_avoidance_is_avoided_again_at_once(
     assert rebooted.ended_with_operator and rebooted.restores == 1, rebooted
 
 
-@pytest.mark.fast
 @pytest.mark.xfail(
     strict=True,
     reason="after an autopilot restart the daemon tells the ground station 'DAA: new "
