@@ -99,6 +99,17 @@ def scenario_arg(text: str) -> Path:
     return bundled_scenario_path(text)
 
 
+def add_scenario_arg(p: argparse.ArgumentParser, default: str) -> None:
+    """The optional positional scenario argument: a file, or a bundled one's name."""
+    p.add_argument(
+        "scenario",
+        type=scenario_arg,
+        nargs="?",
+        default=default,
+        help=f"scenario YAML file or bundled name (default: {default})",
+    )
+
+
 def write_json(path: Path, doc: object) -> None:
     """Write a command's JSON document as the contracts of ``DESIGN.md`` are written
     (indent 1, a final newline), making its folder if need be."""

@@ -26,13 +26,7 @@ MAVSDK uploads (tenths of a second) stay a few loop seconds at most."""
 
 
 def _add(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "scenario",
-        type=cli.scenario_arg,
-        nargs="?",
-        default="paper_table3",
-        help="scenario YAML file or bundled name (default: paper_table3)",
-    )
+    cli.add_scenario_arg(p, "paper_table3")
     p.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument(
         "--time-scale",

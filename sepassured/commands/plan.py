@@ -73,13 +73,7 @@ def plan_json(scenario: Scenario, result: Plan) -> dict[str, Any]:
 
 
 def _add_plan(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "scenario",
-        type=cli.scenario_arg,
-        nargs="?",
-        default=DEFAULT_SCENARIO,
-        help="scenario YAML file or bundled name (default: paper_table1)",
-    )
+    cli.add_scenario_arg(p, DEFAULT_SCENARIO)
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan JSON here")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="write top/side views here")
     p.add_argument(

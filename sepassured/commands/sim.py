@@ -37,13 +37,7 @@ def sim_json(scenario: Scenario, result: SimResult) -> dict[str, Any]:
 
 
 def _add(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "scenario",
-        type=cli.scenario_arg,
-        nargs="?",
-        default="paper_table3",
-        help="scenario YAML file or bundled name (default: paper_table3)",
-    )
+    cli.add_scenario_arg(p, "paper_table3")
     p.add_argument("--seed", type=int, default=0, help="seed of the ADS-B error model")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the sim JSON here")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="write top/side views here")
