@@ -161,23 +161,16 @@ class CommandQueue:
         now = asyncio.get_running_loop().time()
         self.sent.append(CommandRecord(time_s=now, action=action, result=result))
         fields = {"event": "command", "action": action, "command": command, "result": result.detail}
-        if result.ok:
-            self.counters["commands_ok"] += 1
-            log.warning(
-                "%s commanded (COMMAND_LONG %d): %s",
-                action,
-                command,
-                result.detail,
-                extra={"fields": fields},
-            )
-        else:
-            self.counters["commands_failed"] += 1
-            log.error(
-                "%s failed (COMMAND_LONG %d): %s",
-                action,
-                command,
-                result.detail,
-                extra={"fields": fields},
-            )
+        self.counters["commands_ok" if result.ok else "commands_failed"] += 1
+        log.log(
+            logging.WARNING if result.ok else logging.ERROR,
+            "%s %s (COMMAND_LONG %d): %s",
+            action,
+            "commanded" if result.ok else "failed",
+            command,
+            result.detail,
+            extra={"fields": fields},
+        )
+        if not result.ok:
             self._alert(mav.MAV_SEVERITY_CRITICAL, f"DAA: {action} command failed")
         return result.ok
