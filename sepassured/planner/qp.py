@@ -18,6 +18,7 @@ import collections
 import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -177,26 +178,40 @@ def _solver() -> piqp.SparseSolver:
     return solver
 
 
-def solve(problem: Problem, side: FloatArray) -> Solution:
-    """Solve the QP for one side assignment."""
+SolveBody = Callable[[Problem, FloatArray, FloatArray], tuple[str, FloatArray | None]]
+"""A solver of one QP: (problem, row lower bounds, row upper bounds) -> (status, the
+interior nodes' deviations in units of ``problem.scale_m``, or None unless ``ok``)."""
+
+
+def timed_solve(problem: Problem, side: FloatArray, body: SolveBody) -> Solution:
+    """One side assignment's QP: its scaled row bounds (infeasible at once when they
+    cross), ``body`` on them, the result as a :class:`Solution` timed from the start."""
     t0 = time.perf_counter()
-    n = problem.nominal_m.size
     bounds = scaled_bounds(problem, side)
     if bounds is None:
         return Solution("infeasible", problem.nominal_m.copy(), _ms(t0))
-    h_l, h_u = bounds
-    s = problem.scale_m
+    status, deviation = body(problem, *bounds)
+    values = problem.nominal_m.copy()
+    if deviation is not None:
+        values[1:-1] += deviation * problem.scale_m
+    return Solution(status, values, _ms(t0))
+
+
+def _piqp(problem: Problem, h_l: FloatArray, h_u: FloatArray) -> tuple[str, FloatArray | None]:
+    n = problem.nominal_m.size
     solver = _solver()
     solver.setup(
         problem.P, np.zeros(n - 2), None, None, problem.G, h_l, h_u, problem.x_lo, problem.x_hi
     )
     status = solver.solve()
     if status == piqp.PIQP_SOLVED:
-        values = problem.nominal_m.copy()
-        values[1:-1] += np.asarray(solver.result.x) * s
-        return Solution("ok", values, _ms(t0))
-    name = "infeasible" if status == piqp.PIQP_PRIMAL_INFEASIBLE else _status_name(status)
-    return Solution(name, problem.nominal_m.copy(), _ms(t0))
+        return "ok", np.array(solver.result.x)  # a copy: the solver goes with this frame
+    return ("infeasible" if status == piqp.PIQP_PRIMAL_INFEASIBLE else _status_name(status)), None
+
+
+def solve(problem: Problem, side: FloatArray) -> Solution:
+    """Solve the QP for one side assignment (PIQP)."""
+    return timed_solve(problem, side, _piqp)
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,17 +19,19 @@ import scipy.sparse as sp
 from sepassured.model.plan import PlanRequest
 from sepassured.planner import core
 from sepassured.planner.constraints import FloatArray
-from sepassured.planner.qp import Problem, Solution, scaled_bounds
+from sepassured.planner.qp import Problem, Solution, timed_solve
+
+Outcome = tuple[str, FloatArray | None]
+"""A solver's status and the scaled interior deviations (see :data:`.qp.SolveBody`)."""
 
 
 def solve_cvxpy(problem: Problem, side: FloatArray) -> Solution:
     """Solve one candidate with CVXPY + Clarabel; same result type as :func:`.qp.solve`."""
-    t0 = time.perf_counter()
+    return timed_solve(problem, side, _vectorised)
+
+
+def _vectorised(problem: Problem, h_l: FloatArray, h_u: FloatArray) -> Outcome:
     n = problem.nominal_m.size
-    bounds = scaled_bounds(problem, side)
-    if bounds is None:
-        return Solution("infeasible", problem.nominal_m.copy(), _ms(t0))
-    h_l, h_u = bounds
     k = n - 2
     d = sp.diags_array([-np.ones(n - 1), np.ones(n - 1)], offsets=[0, 1], shape=(n - 1, n))
     d_int = sp.csc_matrix(d)[:, 1:-1]
@@ -48,39 +50,30 @@ def solve_cvxpy(problem: Problem, side: FloatArray) -> Solution:
         idx = np.flatnonzero(np.isfinite(problem.x_hi))
         cons.append(u[idx] <= problem.x_hi[idx])
     prob = cp.Problem(cp.Minimize(cp.sum_squares(d_int @ u)), cons)
-    return _solve(prob, u, problem, t0)
+    return _clarabel(prob, u)
 
 
-def _solve(prob: cp.Problem, u: cp.Variable, problem: Problem, t0: float) -> Solution:
-    """Clarabel on ``prob``; its status and ``u`` (scaled deviations) as a Solution."""
+def _clarabel(prob: cp.Problem, u: cp.Variable) -> Outcome:
+    """Clarabel on ``prob``: its status and ``u`` (the scaled deviations)."""
     try:
         prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError:
-        return Solution("solver_error", problem.nominal_m.copy(), _ms(t0))
+        return "solver_error", None
     if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and u.value is not None:
-        values = problem.nominal_m.copy()
-        values[1:-1] += np.asarray(u.value) * problem.scale_m
-        return Solution("ok", values, _ms(t0))
+        return "ok", np.asarray(u.value)
     infeasible = prob.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
-    return Solution(
-        "infeasible" if infeasible else str(prob.status), problem.nominal_m.copy(), _ms(t0)
-    )
-
-
-def _ms(t0: float) -> float:
-    return (time.perf_counter() - t0) * 1e3
+    return ("infeasible" if infeasible else str(prob.status)), None
 
 
 def solve_cvxpy_scalar(problem: Problem, side: FloatArray) -> Solution:
     """The same QP written the way a port of the paper's CVX code reads: one CVXPY
     constraint per separation bound, per leg angle limit and per node box bound, each
     built from scalar expressions. Same optimum; this is what CVXPY costs when used so."""
-    t0 = time.perf_counter()
+    return timed_solve(problem, side, _scalar)
+
+
+def _scalar(problem: Problem, h_l: FloatArray, h_u: FloatArray) -> Outcome:
     n = problem.nominal_m.size
-    bounds = scaled_bounds(problem, side)
-    if bounds is None:
-        return Solution("infeasible", problem.nominal_m.copy(), _ms(t0))
-    h_l, h_u = bounds
     u = cp.Variable(n - 2)
     g = problem.G.tocsr()
     cons = []
@@ -98,7 +91,7 @@ def solve_cvxpy_scalar(problem: Problem, side: FloatArray) -> Solution:
             cons.append(u[i] <= float(problem.x_hi[i]))
     steps = [u[0]] + [u[i + 1] - u[i] for i in range(n - 3)] + [-u[n - 3]]
     prob = cp.Problem(cp.Minimize(sum(cp.square(s) for s in steps)), cons)
-    return _solve(prob, u, problem, t0)
+    return _clarabel(prob, u)
 
 
 def cvxpy_route(request: PlanRequest, *, scalar: bool = False) -> tuple[float, list[str]]:
