@@ -33,10 +33,10 @@ from sepassured.model.missions import (
     SPEED_TYPE_AIRSPEED,
     Flavour,
     MavCmd,
-    MavFrame,
     Mission,
     MissionItem,
     Waypoint,
+    change_speed_item,
     waypoint_items,
     wire_seq,
 )
@@ -220,16 +220,7 @@ def splice(
         waypoint_items(waypoints, speed_type="air", previous_speed_mps=airspeed_in_force_mps)
     )
     if any(it.command == MavCmd.DO_CHANGE_SPEED for it in inserted):
-        inserted.append(
-            MissionItem(
-                seq=0,
-                command=MavCmd.DO_CHANGE_SPEED,
-                frame=MavFrame.MISSION,
-                param1=float(SPEED_TYPE_AIRSPEED),
-                param2=SPEED_DEFAULT,
-                param3=-1.0,
-            )
-        )
+        inserted.append(change_speed_item(SPEED_TYPE_AIRSPEED, SPEED_DEFAULT))
     k = len(inserted)
     first_moved = wire_seq(rejoin, flavour)
 

@@ -297,6 +297,20 @@ class Waypoint:
                 raise ValueError("waypoint.acceptance_radius: expected > 0")
 
 
+def change_speed_item(speed_type: int, speed_mps: float, seq: int = 0) -> MissionItem:
+    """A DO_CHANGE_SPEED item: param1 the speed type (:data:`SPEED_TYPE_AIRSPEED` or
+    :data:`SPEED_TYPE_GROUND_SPEED`), param2 the speed (:data:`SPEED_DEFAULT`: the
+    autopilot's default), param3 -1 (throttle unchanged)."""
+    return MissionItem(
+        seq=seq,
+        command=MavCmd.DO_CHANGE_SPEED,
+        frame=MavFrame.MISSION,
+        param1=float(speed_type),
+        param2=speed_mps,
+        param3=-1.0,
+    )
+
+
 def waypoint_items(
     waypoints: Iterable[Waypoint],
     *,
@@ -315,16 +329,7 @@ def waypoint_items(
     kind = SPEED_TYPE_GROUND_SPEED if speed_type == "ground" else SPEED_TYPE_AIRSPEED
     for wp in waypoints:
         if wp.speed_mps is not None and (speed is None or abs(wp.speed_mps - speed) > 1e-3):
-            items.append(
-                MissionItem(
-                    seq=len(items),
-                    command=MavCmd.DO_CHANGE_SPEED,
-                    frame=MavFrame.MISSION,
-                    param1=float(kind),
-                    param2=wp.speed_mps,
-                    param3=-1.0,
-                )
-            )
+            items.append(change_speed_item(kind, wp.speed_mps, len(items)))
             speed = wp.speed_mps
         items.append(
             MissionItem(

@@ -35,6 +35,7 @@ from sepassured.model.missions import (
     MavFrame,
     Mission,
     MissionItem,
+    change_speed_item,
 )
 from sepassured.sim.aircraft import RoutePoint
 from sepassured.sim.navigation import SpeedCommand, SpeedKind
@@ -172,14 +173,7 @@ def leg_mission(end: tuple[float, float, float], speed_mps: float) -> Mission:
     ground speed; the waypoint is item :data:`LEG_WAYPOINT_INDEX`."""
     return Mission.of(
         [
-            MissionItem(
-                seq=0,
-                command=MavCmd.DO_CHANGE_SPEED,
-                frame=MavFrame.MISSION,
-                param1=float(SPEED_TYPE_GROUND_SPEED),
-                param2=speed_mps,
-                param3=-1.0,
-            ),
+            change_speed_item(SPEED_TYPE_GROUND_SPEED, speed_mps),
             MissionItem(
                 seq=1,
                 command=MavCmd.NAV_WAYPOINT,

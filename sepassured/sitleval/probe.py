@@ -41,6 +41,7 @@ from sepassured.model.missions import (
     MavFrame,
     Mission,
     MissionItem,
+    change_speed_item,
     neutral_index,
     wire_seq,
 )
@@ -63,17 +64,6 @@ CURRENT_WATCH_S = 3.0
 """After an upload, how long to watch MISSION_CURRENT before MISSION_SET_CURRENT."""
 CLIMB_TIMEOUT_S = 400.0
 """Flying the probe mission's two legs (PX4's SIH plane: 13 m/s)."""
-
-
-def _speed_item(kind: int, speed: float) -> MissionItem:
-    return MissionItem(
-        seq=0,
-        command=MavCmd.DO_CHANGE_SPEED,
-        frame=MavFrame.MISSION,
-        param1=float(kind),
-        param2=speed,
-        param3=-1.0,
-    )
 
 
 class Probe(Harness):
@@ -174,7 +164,7 @@ class Probe(Harness):
         ):
             level = [self._ahead(5_000.0, alt), self._ahead(12_000.0, alt)]
             facts = await self._upload(
-                name, [_speed_item(kind, speed), *level], speed_type=kind, speed_mps=speed
+                name, [change_speed_item(kind, speed), *level], speed_type=kind, speed_mps=speed
             )
             await self._wait(STEP_S)
             self._step(name, facts.pop("upload_t"), **facts)
@@ -214,7 +204,7 @@ class Probe(Harness):
         items = [] if first else [self._ahead(AHEAD_M, alt_from)]
         items += [self._ahead(end, alt_to), self._ahead(end + 6_000.0, alt_to)]
         if speed is not None:
-            items.insert(0, _speed_item(*speed))
+            items.insert(0, change_speed_item(*speed))
         leg = {
             "from_m": start,
             "to_m": end,
