@@ -165,14 +165,14 @@ class Harness:
     # ----------------------------------------------------------------------- run
 
     async def run(self) -> Recording:
+        """SITL up, the ground station on it, the aircraft on its leg, then
+        :meth:`_on_the_leg`; whatever happens, everything stopped and recorded."""
         self.opts.run_dir.mkdir(parents=True, exist_ok=True)
         try:
             await self._start_sitl()
             await self._ground_station()
             await self._fly_to_leg()
-            await self._start_daemon()
-            await self._inject()
-            await self._watch()
+            await self._on_the_leg()
         except SepAssuredError as exc:
             self.notes.append(str(exc))
             self.say(f"error: {exc}")
@@ -182,6 +182,12 @@ class Harness:
         finally:
             await asyncio.shield(self._shutdown())
         return self._recording()
+
+    async def _on_the_leg(self) -> None:
+        """The evaluation: the daemon started, the traffic injected, the encounter watched."""
+        await self._start_daemon()
+        await self._inject()
+        await self._watch()
 
     async def _start_sitl(self) -> None:
         o = self.opts

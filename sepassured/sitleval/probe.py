@@ -32,7 +32,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sepassured.airframe import AirframeConfig, airframe_for
-from sepassured.errors import SepAssuredError, SitlError
+from sepassured.errors import SitlError
 from sepassured.geo import PathFrame
 from sepassured.model.missions import (
     SPEED_TYPE_AIRSPEED,
@@ -69,21 +69,8 @@ CLIMB_TIMEOUT_S = 400.0
 class Probe(Harness):
     """The probe run (module docstring); ``run`` returns its recording."""
 
-    async def run(self) -> Recording:
-        self.opts.run_dir.mkdir(parents=True, exist_ok=True)
-        try:
-            await self._start_sitl()
-            await self._ground_station()
-            await self._fly_to_leg()
-            await self._probe()
-        except SepAssuredError as exc:
-            self.notes.append(str(exc))
-            self.say(f"error: {exc}")
-        except asyncio.CancelledError:
-            self.notes.append("interrupted")
-        finally:
-            await asyncio.shield(self._shutdown())
-        return self._recording()
+    async def _on_the_leg(self) -> None:
+        await self._probe()
 
     def _step(self, name: str, start: float, **what: Any) -> None:
         self.probe_steps.append({"step": name, "from": start, "to": time.monotonic(), **what})
