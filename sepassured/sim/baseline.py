@@ -39,10 +39,11 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 from sepassured.model.plan import Separation
 from sepassured.model.tracks import Track
+from sepassured.schema import Meta, check
 from sepassured.sim.closedloop import ControlContext
 
 Action = Literal["ascend_or_descend", "move_horizontally", "move_perpendicular"]
@@ -61,58 +62,46 @@ class ThreatLevel(enum.IntEnum):
     HIGH = 2
 
 
+Positive = Annotated[float, Meta(gt=0)]
+"""A finite number > 0 (:mod:`sepassured.schema`)."""
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class BaselineConfig:
     """AP_Avoidance's parameters (``AVD_*``), SI units."""
 
-    fail_distance_xy_m: float
+    fail_distance_xy_m: Positive
     """AVD_F_DIST_XY: closest horizontal approach that triggers the fail action."""
-    fail_distance_z_m: float
+    fail_distance_z_m: Positive
     """AVD_F_DIST_Z."""
-    warn_distance_xy_m: float
+    warn_distance_xy_m: Positive
     """AVD_W_DIST_XY: closest horizontal approach that raises a warning (report only)."""
-    warn_distance_z_m: float
+    warn_distance_z_m: Positive
     """AVD_W_DIST_Z."""
-    fail_time_horizon_s: float = 30.0
+    fail_time_horizon_s: Positive = 30.0
     """AVD_F_TIME: how far ahead the straight-line closest approach looks (Plane: 30 s)."""
-    warn_time_horizon_s: float = 30.0
+    warn_time_horizon_s: Positive = 30.0
     """AVD_W_TIME."""
     action: Action = "move_perpendicular"
     """AVD_F_ACTION (ArduPlane's default is REPORT, i.e. no manoeuvre at all)."""
     recovery_time_s: float = 2.0
     """AP_AVOIDANCE_STATE_RECOVERY_TIME_MS: the threat state never goes down faster."""
-    max_obstacle_age_s: float = 5.0
+    max_obstacle_age_s: Positive = 5.0
     """MAX_OBSTACLE_AGE_MS: obstacles not heard from for this long are no threat."""
-    vertical_step_m: float = 10.0
+    vertical_step_m: Positive = 10.0
     """ArduPlane sets the guided altitude 10 m above/below the aircraft, every update, so
     the aircraft climbs or sinks at its best rate while the threat lasts."""
-    horizontal_offset_m: float = 10000.0
+    horizontal_offset_m: Positive = 10000.0
     """ArduPlane moves the guided target 10 km along the escape direction."""
     low_velocity_threshold_mps: float = 1.0
     """Slower obstacles are fled straight away from, not perpendicular to their track."""
     min_alt_msl_m: float | None = None
     """No descent below this altitude (ArduPlane: RTL_ALTITUDE); None: no floor."""
-    period_s: float = 0.5
+    period_s: Positive = 0.5
     """Update period (ArduPilot runs at 10 Hz; the closed loop steps at 0.5 s)."""
 
     def __post_init__(self) -> None:
-        for name in (
-            "fail_distance_xy_m",
-            "fail_distance_z_m",
-            "warn_distance_xy_m",
-            "warn_distance_z_m",
-            "fail_time_horizon_s",
-            "warn_time_horizon_s",
-            "max_obstacle_age_s",
-            "vertical_step_m",
-            "horizontal_offset_m",
-            "period_s",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"baseline: {name}: expected a finite number > 0, got {value}")
-        if self.action not in ACTIONS:
-            raise ValueError(f"baseline: action: expected one of {ACTIONS}, got {self.action!r}")
+        check(self, "baseline")
 
     @classmethod
     def from_separation(cls, separation: Separation, **overrides: object) -> BaselineConfig:
