@@ -55,37 +55,40 @@ ErrorType = type[InputError]
 # --------------------------------------------------------------------------- YAML
 
 try:
-    from yaml.cyaml import CParser as _C_PARSER
+    from yaml._yaml import CParser  # the libyaml parser yaml.cyaml's loaders are built on
+
+    LIBYAML = True
+    """Whether YAML is parsed by libyaml (PyYAML's wheels on PyPI have it) or in Python."""
 except ImportError:  # pragma: no cover - PyYAML built without libyaml
-    _C_PARSER = None
-LIBYAML = _C_PARSER is not None
-"""Whether YAML is parsed by libyaml (PyYAML's wheels on PyPI have it) or in Python."""
+    LIBYAML = False
 
 
-class _DepthError(yaml.YAMLError):  # type: ignore[misc]
+class _DepthError(yaml.YAMLError):
     def __init__(self, mark: Any) -> None:
         super().__init__(f"nested deeper than {MAX_DEPTH} levels")
         self.problem = f"nested deeper than {MAX_DEPTH} levels"
         self.problem_mark = mark
 
 
-class _Composer(Composer):  # type: ignore[misc]
+class _Composer(Composer):
     """PyYAML's composer (Python, so its recursion is bounded) with a depth count."""
 
     _depth = 0
+    peek_event: Callable[[], Any]
+    """The parser's, in the loader this is mixed into (declared, not defined here)."""
 
-    def compose_node(self, parent: Node | None, index: object) -> Node:
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+        # ``index``: the stubs say int; PyYAML passes the key node of a mapping's value
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
                 raise _DepthError(self.peek_event().start_mark)
-            node: Node = super().compose_node(parent, index)
-            return node
+            return super().compose_node(parent, index)
         finally:
             self._depth -= 1
 
 
-class _Constructor(SafeConstructor):  # type: ignore[misc]
+class _Constructor(SafeConstructor):
     """SafeConstructor that refuses a key written twice in one mapping."""
 
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Any, Any]:
@@ -110,18 +113,18 @@ class _Constructor(SafeConstructor):  # type: ignore[misc]
         return mapping
 
 
-if _C_PARSER is not None:
+if LIBYAML:
 
-    class _Loader(_Composer, _Constructor, Resolver, _C_PARSER):  # type: ignore[misc]
+    class _Loader(_Composer, _Constructor, Resolver, CParser):
         def __init__(self, stream: str) -> None:
-            _C_PARSER.__init__(self, stream)
+            CParser.__init__(self, stream)
             _Composer.__init__(self)
             _Constructor.__init__(self)
             Resolver.__init__(self)
 
 else:  # pragma: no cover - PyYAML built without libyaml
 
-    class _Loader(Reader, Scanner, Parser, _Composer, _Constructor, Resolver):  # type: ignore[misc,no-redef]
+    class _Loader(Reader, Scanner, Parser, _Composer, _Constructor, Resolver):  # type: ignore[no-redef]
         def __init__(self, stream: str) -> None:
             Reader.__init__(self, stream)
             Scanner.__init__(self)
