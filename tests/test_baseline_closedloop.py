@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sepassured.model.plan import IntruderState, Separation
-from sepassured.scenario import bundled_scenario_path, load_scenario
+from sepassured.scenario import Scenario, bundled_scenario_path, load_scenario
 from sepassured.sim.baseline import (
     BaselineConfig,
     ReactiveBaseline,
@@ -67,7 +67,7 @@ def test_escape_is_perpendicular_to_the_threat_on_the_aircraft_side() -> None:
     assert away[0] == pytest.approx(-1.0) and away[1] == pytest.approx(0.0, abs=1e-9)
 
 
-def _head_on() -> tuple[object, float]:
+def _head_on() -> tuple[Scenario, float]:
     base = load_scenario(bundled_scenario_path("paper_table3"))
     length, z = 4 * NMI_M, base.start_m[2]
     intruder = IntruderState(
@@ -78,9 +78,9 @@ def _head_on() -> tuple[object, float]:
 
 def test_baseline_climbs_away_from_a_head_on_intruder_and_recovers() -> None:
     scenario, z = _head_on()
-    none = run(scenario, SimOptions(perfect=True, avoid=False))  # type: ignore[arg-type]
+    none = run(scenario, SimOptions(perfect=True, avoid=False))
     baseline = ReactiveBaseline(replace(CFG, action="ascend_or_descend"))
-    r = run(scenario, SimOptions(perfect=True, controller=baseline))  # type: ignore[arg-type]
+    r = run(scenario, SimOptions(perfect=True, controller=baseline))
     zs = np.array([n.z_m for n in r.flown])
     ts = np.array([n.t_s for n in r.flown])
     assert none.los_seconds > 30 and none.min_separation_ratio < 0.3
@@ -100,7 +100,7 @@ def test_baseline_climbs_away_from_a_head_on_intruder_and_recovers() -> None:
 def test_baseline_move_perpendicular_goes_sideways_and_up() -> None:
     scenario, z = _head_on()
     baseline = ReactiveBaseline(replace(CFG, action="move_perpendicular"))
-    r = run(scenario, SimOptions(perfect=True, controller=baseline))  # type: ignore[arg-type]
+    r = run(scenario, SimOptions(perfect=True, controller=baseline))
     xs = np.array([n.x_m for n in r.flown])
     zs = np.array([n.z_m for n in r.flown])
     # the intruder's track is 30 m to the right: escape to the left, and climb

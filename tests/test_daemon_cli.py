@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -115,9 +116,9 @@ def test_run_command_against_the_sim_autopilot_then_sigterm(tmp_path: Path) -> N
 
             reader = asyncio.create_task(read())
 
-            async def until(pred: object, timeout_s: float, what: str) -> None:
+            async def until(pred: Callable[[], bool], timeout_s: float, what: str) -> None:
                 deadline = time.monotonic() + timeout_s
-                while not pred():  # type: ignore[operator]
+                while not pred():
                     if time.monotonic() > deadline or proc.returncode is not None:
                         err = b"" if proc.stderr is None else await proc.stderr.read()
                         raise AssertionError(f"no {what}: {lines[-5:]} {err[-2000:]!r}")

@@ -200,7 +200,7 @@ def test_dropped_reports_are_counted_and_logged_periodically(
     assert len(lines) == 1 and "link.bad_crc=4" in lines[0]
     assert "traffic.own_aircraft=" in lines[0]
     fields = next(rec for rec in caplog.records if "dropped reports" in rec.getMessage())
-    assert fields.fields["event"] == "counters"  # type: ignore[attr-defined]
+    assert vars(fields)["fields"]["event"] == "counters"  # logging keeps extra= as attributes
 
 
 class FailingOffload:

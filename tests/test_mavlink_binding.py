@@ -327,7 +327,8 @@ def test_on_a_signed_link_the_signature_link_id_is_part_of_the_source(peer: Any)
         router.sock.sendto(other.frame(other.heartbeat(armed=False)), to)
         router.sock.sendto(ap.frame(ap.position()), to)
         events = await pending(link, quiet_s=0.3)
-        assert types_of(events) == ["Heartbeat", "GlobalPosition"] and events[0].armed  # type: ignore[union-attr]
+        assert types_of(events) == ["Heartbeat", "GlobalPosition"]
+        assert isinstance(events[0], Heartbeat) and events[0].armed
         c = link.conflict
         assert link.autopilot_source is not None and link.autopilot_source.link_id == 0
         assert c is not None and c.source.link_id == 7 and c.source.port == router.addr[1]

@@ -50,8 +50,9 @@ def ref(sysid: int = 1, compid: int = 1, key: bytes | None = None) -> mav.MAVLin
     return m
 
 
-def pack(m: mav.MAVLink, msg: object, v1: bool = False) -> bytes:
-    out = bytes(msg.pack(m, force_mavlink1=v1))  # type: ignore[attr-defined]
+def pack(m: mav.MAVLink, msg: Any, v1: bool = False) -> bytes:
+    """``msg`` (a pymavlink message: untyped) framed by ``m``."""
+    out = bytes(msg.pack(m, force_mavlink1=v1))
     m.seq = (m.seq + 1) % 256
     return out
 

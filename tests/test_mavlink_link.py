@@ -99,11 +99,11 @@ def test_udpout_sends_heartbeats_and_hears_replies() -> None:
                 flags=0x43,
             )
         )
-        msgs: list[object] = []
-        while not any(m.get_type() == "ADSB_VEHICLE" for m in msgs):  # type: ignore[attr-defined]
+        msgs: list[Any] = []  # pymavlink messages (untyped)
+        while not any(m.get_type() == "ADSB_VEHICLE" for m in msgs):
             msgs += await ap.recv()
-        (adsb,) = [m for m in msgs if m.get_type() == "ADSB_VEHICLE"]  # type: ignore[attr-defined]
-        assert adsb.ICAO_address == 0xABCDEF and adsb.callsign == "INJ1" and adsb.flags & 64  # type: ignore[attr-defined]
+        (adsb,) = [m for m in msgs if m.get_type() == "ADSB_VEHICLE"]
+        assert adsb.ICAO_address == 0xABCDEF and adsb.callsign == "INJ1" and adsb.flags & 64
 
     run(body, url=f"udpout:127.0.0.1:{ap.addr[1]}", heartbeat_period_s=0.1)
     ap.close()
@@ -254,7 +254,7 @@ def test_queue_overflow_drops_the_oldest() -> None:
         rx.send(link.local_address, *[rx.adsb(i + 1) for i in range(5)])
         await asyncio.sleep(0.3)
         got = [await link.recv(), await link.recv()]
-        assert [g.icao_address for g in got] == [4, 5]  # type: ignore[union-attr]
+        assert [g.icao_address if isinstance(g, TrafficReport) else g for g in got] == [4, 5]
 
     link = run(body, queue_size=2, heartbeat_period_s=None)
     assert link.counters["queue_overflow"] == 3

@@ -92,7 +92,9 @@ def test_sim_autopilot_command_serves_mavsdk_and_prints_status(tmp_path: Path) -
 
 
 @pytest.mark.fast
-def test_bad_arguments_exit_2_with_a_message(capsys: object, tmp_path: Path) -> None:
+def test_bad_arguments_exit_2_with_a_message(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     assert main(["sim-autopilot", "--listen", "tcp://x:1"]) == 2
     assert main(["sim-autopilot", "--home", "47,8"]) == 2
     bad = tmp_path / "bad.waypoints"
@@ -100,7 +102,7 @@ def test_bad_arguments_exit_2_with_a_message(capsys: object, tmp_path: Path) -> 
     assert main(["sim-autopilot", "--mission", str(bad)]) == 2
     assert main(["sim-autopilot", "--mission", str(tmp_path / "missing")]) == 2
     assert main(["sim-autopilot", "--wind", "8@west"]) == 2
-    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    err = capsys.readouterr().err
     assert "--listen" in err and "--home" in err and "bad.waypoints: line 2" in err
     assert "missing: cannot read" in err and "--wind" in err and "SPEED@FROM_DEG" in err
 

@@ -24,7 +24,8 @@ def test_arduplane_sends_every_value_as_a_float_and_truncates_integer_sets() -> 
     pv = store.read("WP_RADIUS", -1)
     assert pv is not None and pv.wire == 30.0 and pv.type == mav.MAV_PARAM_TYPE_INT16
     assert pv.index == 0xFFFF  # a read by name is answered with index -1
-    assert store.read("AIRSPEED_CRUISE", -1).type == mav.MAV_PARAM_TYPE_REAL32  # type: ignore[union-attr]
+    cruise = store.read("AIRSPEED_CRUISE", -1)
+    assert cruise is not None and cruise.type == mav.MAV_PARAM_TYPE_REAL32
     got = store.set("AIRSPEED_MIN", 12.9)
     assert got is not None and got.wire == 12.0 and store.tuning()["min_mps"] == 12.0  # a C cast
     assert store.set("NO_SUCH_PARAM", 1.0) is None and store.read("NO_SUCH_PARAM", -1) is None
@@ -42,7 +43,8 @@ def test_px4_sends_int32_bits_in_the_float() -> None:
     assert struct.unpack("<i", struct.pack("<f", pv.wire))[0] == 1  # bytewise, not 1.0
     seven = struct.unpack("<f", struct.pack("<i", 7))[0]
     assert store.set("NAV_TRAFF_AVOID", seven) is not None and store.get("NAV_TRAFF_AVOID") == 7.0
-    assert store.set("FW_T_CLMB_R_SP", 2.5).wire == 2.5  # type: ignore[union-attr]
+    climb = store.set("FW_T_CLMB_R_SP", 2.5)
+    assert climb is not None and climb.wire == 2.5
     assert store.tuning()["climb_rate_mps"] == 2.5
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from sepassured.errors import InputError, SitlError
+from sepassured.geo import PathFrame
 from sepassured.model.events import GlobalPosition
 from sepassured.model.missions import MavCmd, Mission
 from sepassured.sitleval import autopilots
@@ -178,8 +179,8 @@ def test_launches_refuse_a_binary_outside_a_build_tree(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- the mission
 
 
-def _at(leg_frame: object, x: float, y: float, alt: float, vd: float = 0.0) -> GlobalPosition:
-    lat, lon, _ = leg_frame.to_geodetic(x, y, alt)  # type: ignore[attr-defined]
+def _at(leg_frame: PathFrame, x: float, y: float, alt: float, vd: float = 0.0) -> GlobalPosition:
+    lat, lon, _ = leg_frame.to_geodetic(x, y, alt)
     return GlobalPosition(system_id=1, time_boot_ms=0, lat_deg=float(lat), lon_deg=float(lon),
                           alt_msl_m=alt, relative_alt_m=120.0, velocity_ned_mps=(20.0, 0.0, vd),
                           heading_deg=0.0)  # fmt: skip
