@@ -28,6 +28,7 @@ from test_daemon_virtual import (
 from sepassured.config import Config
 from sepassured.daemon import Daemon
 from sepassured.model.events import LinkState, StatusText
+from sepassured.model.missions import Flavour
 from sepassured.notify import Notifier
 from sepassured.statefile import StateFile
 from sepassured.testing import FakeMissionUploader, ScriptedLink, VirtualTimeLoop, inline_offload
@@ -97,6 +98,7 @@ def _run_notified(
     return got, daemon
 
 
+@pytest.mark.fast
 def test_ready_status_watchdog_stopping(tmp_path: Path) -> None:
     got, _daemon = _run_notified(tmp_path, make_config(tmp_path), 20.0, inline_offload)
     msgs = [m for _, m in got]
@@ -111,6 +113,7 @@ def test_ready_status_watchdog_stopping(tmp_path: Path) -> None:
     assert any(m.startswith("STATUS=") and "armed AUTO" in m for m in msgs)
 
 
+@pytest.mark.fast
 def test_a_hung_replan_loop_stops_the_watchdog_pings(tmp_path: Path) -> None:
     hang = HangingOffload(good=8)
     got, daemon = _run_notified(tmp_path, make_config(tmp_path), 70.0, hang)
@@ -150,13 +153,13 @@ def test_statustext_is_rate_limited_most_severe_first(tmp_path: Path) -> None:
     ],
 )
 def test_fallback_command_per_flavour(
-    tmp_path: Path, flavour: str, fallback: str, command: tuple[int, tuple[float, ...]]
+    tmp_path: Path, flavour: Flavour, fallback: str, command: tuple[int, tuple[float, ...]]
 ) -> None:
     async def script(r: Run) -> None:
         await asyncio.sleep(10.0)
 
     cfg = make_config(tmp_path, planner=NO_ROOM, guardian={"fallback": fallback})
-    up = FakeMissionUploader(flavour, operator_mission(), current_index=1)  # type: ignore[arg-type]
+    up = FakeMissionUploader(flavour, operator_mission(), current_index=1)
     r = run_daemon(cfg, script, uploader=up, intruders=(HEAD_ON,))
     assert r.ap.commands == [command]
     assert [(c.action, c.result.ok) for c in r.daemon.commands_sent] == [(fallback, True)]
@@ -177,6 +180,7 @@ def test_unanswered_fallback_is_retried_and_reported(tmp_path: Path) -> None:
     assert "DAA: loiter command failed" in texts
 
 
+@pytest.mark.fast
 def test_dropped_reports_are_counted_and_logged_periodically(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -196,7 +200,7 @@ def test_dropped_reports_are_counted_and_logged_periodically(
     assert len(lines) == 1 and "link.bad_crc=4" in lines[0]
     assert "traffic.own_aircraft=" in lines[0]
     fields = next(rec for rec in caplog.records if "dropped reports" in rec.getMessage())
-    assert fields.fields["event"] == "counters"  # type: ignore[attr-defined]
+    assert vars(fields)["fields"]["event"] == "counters"  # logging keeps extra= as attributes
 
 
 class FailingOffload:
@@ -213,6 +217,7 @@ class FailingOffload:
         return fn(*args, **kwargs)
 
 
+@pytest.mark.fast
 def test_a_failing_tick_is_counted_and_guarding_goes_on(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -242,6 +247,7 @@ def test_a_failing_tick_is_counted_and_guarding_goes_on(
     assert 1 <= len(logged) <= 2 and logged[0].exc_info is not None
 
 
+@pytest.mark.fast
 def test_a_crashed_task_still_decides_what_to_leave_then_fails(tmp_path: Path) -> None:
     """A bug ends a task mid-avoidance with the intruder still closing: the avoidance stays
     on the autopilot (its route is the safe one) and the daemon fails for systemd."""

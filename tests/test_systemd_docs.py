@@ -7,7 +7,11 @@ import configparser
 import re
 from pathlib import Path
 
+import pytest
+
 from sepassured.config import default_config
+
+pytestmark = pytest.mark.fast
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "raspberry-pi.md"
 
@@ -16,7 +20,8 @@ def main_conf() -> str:
     blocks = re.findall(r"```ini\n(.*?)```", DOC.read_text(), flags=re.S)
     confs = [b for b in blocks if "/etc/mavlink-router/main.conf" in b]
     assert len(confs) == 1
-    return confs[0]
+    conf: str = confs[0]
+    return conf
 
 
 def test_sample_main_conf_feeds_the_default_endpoints() -> None:

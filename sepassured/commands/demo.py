@@ -26,13 +26,7 @@ MAVSDK uploads (tenths of a second) stay a few loop seconds at most."""
 
 
 def _add(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "scenario",
-        type=cli.scenario_arg,
-        nargs="?",
-        default="paper_table3",
-        help="scenario YAML file or bundled name (default: paper_table3)",
-    )
+    cli.add_scenario_arg(p, "paper_table3")
     p.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument(
         "--time-scale",
@@ -91,15 +85,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot:
         from sepassured.plot import plot_flight
 
-        plot_flight(
-            args.plot,
-            title=f"{scenario.name}: demo ({args.flavour}), seed {args.seed}",
-            flown=result.flown,
-            truth=result.truth,
-            separation=scenario.separation,
-            length_unit=lu,
-            length_m=k,
-        )
+        title = f"{scenario.name}: demo ({args.flavour}), seed {args.seed}"
+        plot_flight(args.plot, title, result, scenario)
         print(f"  plot: {args.plot}")
     ok = result.los_seconds == 0 and result.operator_restored
     return cli.EXIT_OK if ok else cli.EXIT_NEGATIVE

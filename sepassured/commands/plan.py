@@ -12,7 +12,6 @@ encounters, and what the extended candidate family finds that the nine miss.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -74,13 +73,7 @@ def plan_json(scenario: Scenario, result: Plan) -> dict[str, Any]:
 
 
 def _add_plan(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "scenario",
-        type=cli.scenario_arg,
-        nargs="?",
-        default=DEFAULT_SCENARIO,
-        help="scenario YAML file or bundled name (default: paper_table1)",
-    )
+    cli.add_scenario_arg(p, DEFAULT_SCENARIO)
     p.add_argument("--json", type=Path, metavar="OUT", help="write the plan JSON here")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="write top/side views here")
     p.add_argument(
@@ -108,8 +101,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     result = plan(request)
     doc = plan_json(scenario, result)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        cli.write_json(args.json, doc)
     lu = scenario.units.length
     print(
         f"{scenario.name}: {result.status}"
