@@ -377,7 +377,7 @@ def test_lost_uploads_time_out_are_retried_and_reported() -> None:
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
-def test_an_item_sent_twice_after_a_stalled_link_is_not_a_refusal(flavour: str) -> None:
+def test_an_item_sent_twice_after_a_stalled_link_is_not_a_refusal(flavour: Flavour) -> None:
     # ArduPlane SITL on a loaded machine: the link from the daemon stalled for more than
     # ArduPilot's 1 s request resend, so item k arrived late, after ArduPilot had asked
     # for it again; MAVSDK answered that request too, and ArduPilot answered the second
@@ -396,7 +396,7 @@ def test_an_item_sent_twice_after_a_stalled_link_is_not_a_refusal(flavour: str) 
             # ArduPilot refused the late copy, so the transfer was made again; PX4 drops
             # an item it did not ask for and carried on.
             assert report.attempts == (2 if flavour == "ardupilot" else 1)
-            expected = new.to_wire(flavour, 1)  # type: ignore[arg-type]
+            expected = new.to_wire(flavour, 1)
             body = slice(1, None) if flavour == "ardupilot" else slice(None)
             assert [(i.command, i.lat_deg, i.alt_m) for i in ap.mission[body]] == [
                 (i.command, i.lat_deg, i.alt_m) for i in expected[body]
