@@ -67,6 +67,7 @@ class Vehicle:
         self._airspeed: tuple[float, float] | None = None  # (smoothed m/s, time)
         self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
         self._airspeed_since_s = 0.0  # the airspeed measured without a gap since then
+        self._wind_source = "none"  # the wind estimate it was measured against
         self._at_start = True  # no mission-mode change seen yet: the command in force stood
 
     @property
@@ -103,7 +104,9 @@ class Vehicle:
             through_air = event.airspeed_mps
             if own is not None:
                 self.wind.on_airspeed(event, own.heading_deg, own.velocity_ned_mps, now_s)
-                (wind_e, wind_n), _source = self.wind.estimate(now_s)
+                (wind_e, wind_n), source = self.wind.estimate(now_s)
+                if source != self._wind_source:  # measured against another wind: void
+                    self._wind_source, self._airspeed = source, None
                 north, east, _down = own.velocity_ned_mps
                 through_air = math.hypot(east - wind_e, north - wind_n)
             self._smooth_airspeed(through_air, now_s)
@@ -117,7 +120,8 @@ class Vehicle:
             self._airspeed = (airspeed_mps, now_s)
             self._airspeed_since_s = now_s
             return
-        a = min(1.0, (now_s - old[1]) / AIRSPEED_SMOOTHING_S)
+        dt = now_s - old[1]  # a running mean at first, then the time constant
+        a = min(1.0, dt / min(AIRSPEED_SMOOTHING_S, now_s - self._airspeed_since_s + dt))
         self._airspeed = (old[0] + a * (airspeed_mps - old[0]), now_s)
 
     def airspeed_mps(self, now_s: float) -> float | None:

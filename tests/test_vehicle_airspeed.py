@@ -95,7 +95,10 @@ def test_started_in_the_mission_mode_but_then_left_it_the_start_rule_is_spent() 
     assert all(r == 1.0 for _t, r in ratios)
 
 
-def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() -> None:
+@pytest.mark.parametrize("wind_after_s", [0.0, 1.0])
+def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use(
+    wind_after_s: float,
+) -> None:
     # ArduPlane SITL in still air at 700 m: VFR_HUD says 22.0 m/s (an equivalent
     # airspeed, AIRSPEED_CRUISE), the plane makes 23.5 m/s over the ground, and its WIND
     # estimate puts 0.9 m/s of that down to a tailwind. Node times at 22 + 0.9 ran 97 m
@@ -119,7 +122,11 @@ def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() 
     t = 0.0
     vehicle.update(HomePosition(system_id=1, component_id=1, lat_deg=-35.36, lon_deg=149.16,
                                 alt_msl_m=584.0), t)  # fmt: skip
-    while t < 10.0:
+    # The first WIND may come a second after the start (it is sent at 1 Hz): what was
+    # measured against the wind derived from VFR_HUD until then does not count, and the
+    # ratio is right START_SETTLE_S after it (the first upload came 2-3 s after start).
+    until_s = wind_after_s + START_SETTLE_S + 0.5
+    while t < until_s:
         vehicle.update(fix, t)
         vehicle.update(
             GlobalPosition(
@@ -135,8 +142,9 @@ def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() 
             ),
             t,
         )
-        vehicle.update(WindEstimate(system_id=1, component_id=1,
-                                    wind_ned_mps=(wind_north, 0.0, 0.0)), t)  # fmt: skip
+        if t >= wind_after_s:
+            vehicle.update(WindEstimate(system_id=1, component_id=1,
+                                        wind_ned_mps=(wind_north, 0.0, 0.0)), t)  # fmt: skip
         vehicle.update(_heartbeat(FlightMode.AUTO), t)
         vehicle.update(
             VfrHud(system_id=1, component_id=1, airspeed_mps=cruise, groundspeed_mps=ground_north),
@@ -144,7 +152,7 @@ def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use() 
         )
         t += 0.25
     ratio = vehicle.airspeed_ratio(cruise, t)
-    assert ratio == pytest.approx((ground_north - wind_north) / cruise)
+    assert ratio == pytest.approx((ground_north - wind_north) / cruise, rel=1e-3)
     assert cruise * ratio + wind_north == pytest.approx(ground_north)
 
 
