@@ -306,6 +306,7 @@ class MissionKeeper:
                 "mission downloaded (%s): %d items: %s", reason, len(downloaded.items), rec.note
             )
             was_avoiding = g.avoiding
+            previous = g.operator
             async with self.lock:
                 if rec.resume is not None:
                     g.resume(rec.operator, rec.resume)
@@ -322,7 +323,9 @@ class MissionKeeper:
                 self._alert(mav.MAV_SEVERITY_NOTICE, "DAA: avoidance resumed")
                 self.save_state(rec.resume.mission, rec.resume.rejoin_operator_index)
             elif rec.operator.items:
-                if was_avoiding:
+                if was_avoiding and (
+                    previous is None or not missions_match(previous, rec.operator)
+                ):
                     self._alert(mav.MAV_SEVERITY_WARNING, "DAA: new operator mission adopted")
                 self.save_state(None, None)
             return False

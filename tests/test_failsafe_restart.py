@@ -102,12 +102,6 @@ def test_an_autopilot_restart_that_lost_the_avoidance_is_avoided_again_at_once(
     assert rebooted.ended_with_operator and rebooted.restores == 1, rebooted
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="after an autopilot restart the daemon tells the ground station 'DAA: new "
-    "operator mission adopted' although the autopilot came back with the same operator's "
-    "mission (missionkeeper.sync alerts on any non-resumed download while avoiding)",
-)
 def test_the_ground_station_is_not_told_of_a_new_mission_that_is_the_old_one(
     rebooted: Rebooted,
 ) -> None:
