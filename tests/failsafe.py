@@ -105,12 +105,19 @@ class GroundStation(asyncio.DatagramProtocol):
             and h.t_s >= since_s
         ]
 
-    def first(self, part: str, since_s: float = -math.inf) -> float | None:
-        """When the daemon first said something containing ``part``."""
+    def mark(self) -> int:
+        """How much has been heard so far (for ``first(after=...)``)."""
+        return len(self.heard)
+
+    def first(self, part: str, since_s: float = -math.inf, after: int = 0) -> float | None:
+        """When the daemon first said something containing ``part`` (at or after the
+        autopilot's time ``since_s``, and after the ``after`` first messages heard: the
+        autopilot's clock moves in steps, so a message heard in the step a test acts in
+        has that step's time too)."""
         return next(
             (
                 h.t_s
-                for h in self.heard
+                for h in self.heard[after:]
                 if isinstance(h.event, StatusText)
                 and h.event.component_id == DAEMON_COMPONENT
                 and part in h.event.text
@@ -421,11 +428,16 @@ class Rig:
             await asyncio.sleep(0.25)
         return self.ap.time_s
 
-    async def told(self, part: str, within_s: float, since_s: float = -math.inf) -> float:
-        """Wait until the ground station heard the daemon say ``part`` (after the
-        autopilot's time ``since_s``); when it did."""
-        await self.until(lambda: self.gcs.first(part, since_s) is not None, within_s, repr(part))
-        heard = self.gcs.first(part, since_s)
+    async def told(
+        self, part: str, within_s: float, since_s: float = -math.inf, after: int = 0
+    ) -> float:
+        """Wait until the ground station heard the daemon say ``part`` (at or after the
+        autopilot's time ``since_s``, after ``after`` messages: ``GroundStation.mark``);
+        when it did."""
+        await self.until(
+            lambda: self.gcs.first(part, since_s, after) is not None, within_s, repr(part)
+        )
+        heard = self.gcs.first(part, since_s, after)
         assert heard is not None
         return heard
 

@@ -52,6 +52,9 @@ async def crash_with_damaged_state(rig: Rig) -> Figures:
     state = StateFile.in_dir(rig.state_dir)
     restart_s: list[float] = []
     for what, damage in DAMAGE.items():
+        # the previous daemon's 'avoidance resumed' can be heard in the very step of the
+        # autopilot's clock that this restart starts in: only what is heard after counts
+        mark = rig.gcs.mark()
         await rig.crash_daemon()
         assert rig.holds(avoidance), f"{what}: the crash changed the autopilot's mission"
         raw = state.path.read_bytes() if state.path.exists() else b""
@@ -62,7 +65,7 @@ async def crash_with_damaged_state(rig: Rig) -> Figures:
             state.path.write_bytes(damaged)
         t = rig.ap.time_s
         daemon = await rig.start_daemon()
-        resumed = await rig.told("avoidance resumed", 30.0, since_s=t)
+        resumed = await rig.told("avoidance resumed", 30.0, after=mark)
         restart_s.append(resumed - t)
         g = daemon.guardian
         assert g is not None and daemon.operator_mission is not None
