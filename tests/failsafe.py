@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import os
@@ -37,9 +38,10 @@ from sepassured.inject import Injector, placement_from_origin, scenario_intruder
 from sepassured.mavlink.codec import MavCodec
 from sepassured.model.events import Collision, Heartbeat, StatusText
 from sepassured.model.missions import Flavour, Mission
+from sepassured.model.plan import IntruderState
 from sepassured.reconcile import missions_match
 from sepassured.scenario import Scenario, load_scenario
-from sepassured.sim.adsb import default_identities
+from sepassured.sim.adsb import AdsbErrorModel, AdsbGenerator, IntruderIdentity, default_identities
 from sepassured.sim.autopilot import SimAutopilot
 from sepassured.sim.clock import run_scaled
 
@@ -160,6 +162,57 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+class Emitter:
+    """One transponder as a receiver hears it: ADSB_VEHICLE of ``truth(t)`` (the path
+    frame's state at scenario time ``t``) at ``rate_hz`` with the 91.227 error model,
+    from its own UDP socket into the autopilot, which forwards it to the daemon.
+    ``sent`` counts the reports."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        truth: Callable[[float], IntruderState],
+        ident: IntruderIdentity,
+        *,
+        rate_hz: float = 1.0,
+        start_s: float = 0.0,
+        stop_s: float = math.inf,
+        system_id: int = 77,
+        seed: int = 7,
+    ) -> None:
+        self.rig = rig
+        self.truth = truth
+        self.rate_hz = rate_hz
+        self.start_s, self.stop_s = start_s, stop_s
+        self.gen = AdsbGenerator(
+            rig.encounter.frame,
+            AdsbErrorModel.from_quality(rig.encounter.scenario.adsb),
+            seed=seed,
+            identities={"emitter": ident},
+        )
+        self.codec = MavCodec(system_id=system_id, component_id=156)
+        self.sent = 0
+
+    async def run(self) -> None:
+        rig = self.rig
+        loop = asyncio.get_running_loop()
+        tx, _ = await loop.create_datagram_endpoint(
+            asyncio.DatagramProtocol, remote_addr=("127.0.0.1", rig.ap.ports[0])
+        )
+        try:
+            await rig.fly_until(self.start_s)
+            next_t = rig.t
+            while rig.t < self.stop_s:
+                state = dataclasses.replace(self.truth(rig.t), id="emitter")
+                for report in self.gen.reports([state], rig.t):
+                    tx.sendto(self.codec.encode(report))
+                    self.sent += 1
+                next_t += 1.0 / self.rate_hz
+                await asyncio.sleep(max(0.0, next_t - rig.t))
+        finally:
+            tx.close()
 
 
 def rss_mb() -> float:
@@ -398,21 +451,32 @@ class Rig:
         ids = [i.id for i in self.encounter.scenario.intruders]
         return default_identities(ids)[ids[index]].icao_address
 
-    def intruder_at(self, t_s: float, index: int = 0) -> tuple[float, float, float]:
-        """The intruder's true position (lat_deg, lon_deg, alt_msl_m) at scenario time."""
+    def intruder(self, index: int = 0) -> IntruderState:
+        """The scenario's intruder in the path frame (its position at scenario time 0)."""
         origin = self.encounter.scenario
-        i = scenario_intruders(origin, placement_from_origin(origin))[index]
-        x, y, z = (p + v * t_s for p, v in zip(i.position_m, i.velocity_mps, strict=True))
-        lat, lon, alt = self.encounter.frame.to_geodetic(x, y, z)
-        return float(lat), float(lon), float(alt)
+        return scenario_intruders(origin, placement_from_origin(origin))[index]
 
-    def intruder_velocity_ned(self, t_s: float, index: int = 0) -> tuple[float, float, float]:
-        """The intruder's true velocity (north, east, down m/s) at scenario time ``t_s``."""
-        origin = self.encounter.scenario
-        i = scenario_intruders(origin, placement_from_origin(origin))[index]
-        lat, lon, _ = self.intruder_at(t_s, index)
-        n, e, d = self.encounter.frame.velocity_to_ned(lat, lon, *i.velocity_mps)
-        return float(n), float(e), float(d)
+    def ownship_truth(self, t_s: float) -> IntruderState:
+        """The ownship's true state now, as a path-frame state (``t_s`` its time)."""
+        s = self.ap.state
+        frame = self.encounter.frame
+        x, y, z = frame.to_path(s.lat_deg, s.lon_deg, s.alt_msl_m)
+        north, east, down = s.velocity_ned_mps
+        vx, vy, vz = frame.velocity_to_path(s.lat_deg, s.lon_deg, north, east, -down)
+        return IntruderState(
+            id="ownship",
+            position_m=(float(x), float(y), float(z)),
+            velocity_mps=(float(vx), float(vy), float(vz)),
+            time_s=t_s,
+        )
+
+    def emit(
+        self, truth: Callable[[float], IntruderState], ident: IntruderIdentity, **kw: Any
+    ) -> Emitter:
+        """Start an :class:`Emitter` (until the rig closes)."""
+        emitter = Emitter(self, truth, ident, **kw)
+        self.background(emitter.run(), f"emit-{ident.icao_address:06X}")
+        return emitter
 
     # ------------------------------------------------------------------ waiting, looking
 
