@@ -5,7 +5,9 @@ autopilot, not its own last upload:
 
 * **Downloads** at start, on arming, after the link or the autopilot came back (the
   daemon asks), when MISSION_CURRENT's opaque ``mission_id`` changes without an upload of
-  ours, when its item count stops matching, and, on an autopilot that has no opaque id,
+  ours (or differs from the one heard when the download began: an edit just after a
+  download is not taken for the mission downloaded), when its item count stops
+  matching, and, on an autopilot that has no opaque id,
   every ``CHECK_PERIOD_S`` and before every restore (an operator who edits the mission in
   flight, keeping the count, must never get the old one back). Each download is
   reconciled (:mod:`sepassured.reconcile`): an avoidance of ours is resumed, a new
@@ -49,6 +51,8 @@ SYNC_RETRY_S = 5.0
 MISSION_CHANGE_GRACE_S = 3.0
 """MISSION_CURRENT may show the old item count for a moment after an upload; only a
 mismatch that lasts this long means someone else changed the mission."""
+NO_ID_YET = -1
+"""``_id_at_download`` when no MISSION_CURRENT.mission_id had been heard (ids are uint32)."""
 CHECK_PERIOD_S = 30.0
 """Without an opaque mission id, the mission is downloaded this often to see operator
 edits that keep the item count (a few hundred bytes a minute on a radio)."""
@@ -113,6 +117,11 @@ class MissionKeeper:
         self._counts_home: bool | None = None
         self._mission_id: int | None = None
         self._expect_new_id = True
+        self._last_seen_id: int | None = None
+        """The latest MISSION_CURRENT.mission_id heard."""
+        self._id_at_download: int | None = None
+        """The id heard when the download now believed began (``NO_ID_YET``: none was
+        heard; None: the belief comes from an upload of ours)."""
         self.opaque_ids = False
         self._failed_attempt: Mission | None = None
         """Whether this autopilot sends MISSION_CURRENT.mission_id."""
@@ -192,13 +201,27 @@ class MissionKeeper:
 
     def on_mission_current(self, mc: MissionCurrent, now_s: float) -> None:
         g = self.guardian
+        if mc.mission_id is not None:
+            self._last_seen_id = mc.mission_id
         if self.flavour is None or g is None:
             return
         if mc.mission_id is not None:
             self.opaque_ids = True
             if self._expect_new_id or self._mission_id is None:
                 if self.idle:
+                    at_download, self._id_at_download = self._id_at_download, None
                     self._mission_id, self._expect_new_id = mc.mission_id, False
+                    if at_download is not None and at_download != mc.mission_id:
+                        # an edit between the download and this MISSION_CURRENT would
+                        # otherwise be taken for the mission downloaded, and undone
+                        log.info(
+                            "opaque id %08x after the download (%s before it): downloading "
+                            "again to be sure it is the mission believed",
+                            mc.mission_id,
+                            "none" if at_download == NO_ID_YET else f"{at_download:08x}",
+                        )
+                        self.request_sync("opaque id changed around the download")
+                        return
             elif mc.mission_id != self._mission_id and self.idle:
                 log.warning(
                     "the autopilot's mission changed (opaque id %08x -> %08x): downloading it",
@@ -271,6 +294,7 @@ class MissionKeeper:
         g, up = self.guardian, self.uploader
         assert g is not None and up is not None
         self.busy = True
+        seen = NO_ID_YET if self._last_seen_id is None else self._last_seen_id
         try:
             try:
                 async with asyncio.timeout(self.budget_s()):
@@ -286,7 +310,7 @@ class MissionKeeper:
                 loop.call_later(SYNC_RETRY_S, self.request_sync, reason)
                 return False
             self.counters["downloads"] += 1
-            self._expect_new_id = True
+            self._expect_new_id, self._id_at_download = True, seen
             rec = reconcile(downloaded, self.saved, g.on_autopilot, self.journal)
             flying = g.avoidance
             if (
@@ -479,7 +503,7 @@ class MissionKeeper:
         self.counters["uploads_ok"] += 1
         self.current_index = index
         self._mismatch_since = None
-        self._expect_new_id = True
+        self._expect_new_id, self._id_at_download = True, None
         log.info(
             "%s: %s; %s", decision.action, decision.reason, kv(fields), extra={"fields": fields}
         )
