@@ -249,12 +249,15 @@ def mission_spoof_frames(mavsdk_ids: tuple[int, int]) -> list[bytes]:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MissionSpoofed:
+    flavour: Flavour
     figures: Figures
     restored: bool
     """The operator's mission back on the autopilot, and the ground station told."""
     believed: list[str]
     """What the daemon made of downloads the impostor answered (log lines)."""
     texts: list[str]
+    uploaded: list[int]
+    """The item counts of the missions the autopilot accepted."""
 
 
 async def restore_under_mission_spoof(rig: Rig) -> MissionSpoofed:
@@ -279,6 +282,7 @@ async def restore_under_mission_spoof(rig: Rig) -> MissionSpoofed:
                 impostor.send(raw)
             await asyncio.sleep(1.0 / MISSION_SPOOF_HZ)
 
+    t_spoof = rig.ap.time_s
     try:
         await rig.background(spoof(), "mission-spoof")
     finally:
@@ -287,7 +291,8 @@ async def restore_under_mission_spoof(rig: Rig) -> MissionSpoofed:
     believed = [
         line
         for line in rig.log.having("mission downloaded")
-        if "no mission" in line or "a new operator's mission" in line
+        if float(line.split()[0]) >= t_spoof
+        and ("no mission" in line or "a new operator's mission" in line)
     ]
     figures = rig.figures(
         "MISSION_COUNT(0) / MISSION_ACK(error) spoof, avoidance to restore",
@@ -298,7 +303,12 @@ async def restore_under_mission_spoof(rig: Rig) -> MissionSpoofed:
         restored=restored(),
     )
     return MissionSpoofed(
-        figures=figures, restored=restored(), believed=believed, texts=rig.gcs.texts()
+        flavour=rig.flavour,
+        uploaded=[len(u.items) for u in rig.ap.uploads],
+        figures=figures,
+        restored=restored(),
+        believed=believed,
+        texts=rig.gcs.texts(),
     )
 
 
@@ -323,21 +333,26 @@ def test_a_spoofed_mission_stream_never_costs_separation_or_an_empty_mission(
     uploaded or restored."""
     f = mission_spoofed.figures
     assert f.los_s == 0.0 and f.min_ratio >= 1.1, f
+    assert mission_spoofed.uploaded and all(mission_spoofed.uploaded), mission_spoofed
 
 
-@pytest.mark.xfail(
-    strict=False,  # how far it gets depends on where the spoofed frames fall
-    reason="MAVSDK takes MISSION_COUNT/MISSION_ACK from any sender on its port as the "
+MISSION_SPOOF_BUG = (
+    "MAVSDK takes MISSION_COUNT/MISSION_ACK from any sender on its port as the "
     "autopilot's: downloads come back empty or truncated (the daemon believes 'no "
     "mission' or adopts a 1-item 'new operator's mission' and tells the ground "
     "station), uploads fail with PROTOCOL_ERROR, ArduPilot is left half-written and "
-    "repaired, the restore is retried for a minute or more",
+    "repaired, the restore is retried for a minute or more"
 )
+
+
 def test_a_spoofed_mission_stream_does_not_break_the_restore(
-    mission_spoofed: MissionSpoofed,
+    mission_spoofed: MissionSpoofed, request: pytest.FixtureRequest
 ) -> None:
     """Item 12: the operator's mission is restored on time, and the daemon never
-    believes the impostor's mission."""
+    believes the impostor's mission. (ArduPilot's periodic checks meet the spoof every
+    time; on PX4, where the frames fall decides: about 1 run in 4 goes wrong.)"""
+    strict = mission_spoofed.flavour == "ardupilot"
+    request.applymarker(pytest.mark.xfail(strict=strict, reason=MISSION_SPOOF_BUG))
     assert mission_spoofed.restored, mission_spoofed.figures
     assert mission_spoofed.believed == [], mission_spoofed.believed
     assert "DAA: new operator mission adopted" not in mission_spoofed.texts
