@@ -157,25 +157,22 @@ def test_a_heartbeat_spoof_is_told_and_never_obeyed_or_answered(spoofed: Spoofed
     the operator's mission is where it was."""
     f = spoofed.figures
     assert int(f.notes["conflict_frames"]) > 0, f
-    assert "DAA: 2 autopilots on link, not acting" in spoofed.texts, spoofed.texts
+    assert "DAA: 2nd autopilot on link ignored" in spoofed.texts, spoofed.texts
     ours = f"/{DAEMON_COMPONENT}"
     assert not [m for m in spoofed.impostor_heard if m.endswith(ours)], spoofed.impostor_heard
     assert int(f.notes["downloads"]) <= 4, f
     assert spoofed.held_operator
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a second sender claiming the autopilot's ids stops the daemon acting for as "
-    "long as it sends (daemon._may_act: link.conflict), although the link keeps the "
-    "bound autopilot's frames: an impostor's HEARTBEAT every 0.3 s switches the "
-    "avoidance off for the whole head-on (no upload, loss of separation)",
-)
 def test_a_heartbeat_spoof_does_not_switch_the_avoidance_off(spoofed: Spoofed) -> None:
-    """Item 1: the intruder is avoided whoever else claims to be the autopilot."""
+    """Item 1 (no avoidance upload for 60 s): the intruder is avoided whoever else
+    claims to be the autopilot, one avoidance and one restore."""
     f = spoofed.figures
     assert f.notes["first_upload_s"] != "none", f
+    assert float(f.notes["first_upload_s"]) < 10.0, f
     assert f.los_s == 0.0 and f.min_ratio >= 1.1, f
+    assert f.uploads == 2, f
+    assert "DAA: avoiding F10000" in spoofed.texts, spoofed.texts
 
 
 @pytest.mark.xfail(
