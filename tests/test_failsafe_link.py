@@ -178,8 +178,9 @@ def test_a_heartbeat_spoof_does_not_switch_the_avoidance_off(spoofed: Spoofed) -
 @pytest.mark.xfail(
     strict=True,
     reason="MAVSDK (udpin, the mission link) takes every sender of a HEARTBEAT for a "
-    "remote and sends it its HEARTBEAT and PING (and would send it any mission "
-    "transfer): the impostor hears the daemon's mission link",
+    "remote and sends it everything: its HEARTBEAT and PING, and every mission transfer "
+    "(the avoidance's and the restore's MISSION_COUNT and MISSION_ITEM_INT, the "
+    "downloads' requests): the impostor hears the daemon's mission link",
 )
 def test_the_impostor_hears_nothing_from_the_mission_link_either(spoofed: Spoofed) -> None:
     assert spoofed.impostor_heard == {}, spoofed.impostor_heard
