@@ -29,7 +29,7 @@ import time
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from sepassured.config import Config
 from sepassured.daemon import Daemon
@@ -45,6 +45,7 @@ from sepassured.sim.adsb import AdsbErrorModel, AdsbGenerator, IntruderIdentity,
 from sepassured.sim.autopilot import SimAutopilot
 from sepassured.sim.clock import run_scaled
 
+T = TypeVar("T")
 ROOT = Path(__file__).resolve().parent.parent
 HEAD_ON = load_scenario(ROOT / "sitl" / "scenarios" / "sitl_head_on.yaml")
 TIME_SCALE = float(os.environ.get("SEPASSURED_FAILSAFE_TIME_SCALE", "20"))
@@ -65,6 +66,22 @@ connection takes about a wall second: 40 at x40)."""
 def run(main: Awaitable[Any], scale: float = TIME_SCALE) -> Any:
     """Run ``main`` on the accelerated loop."""
     return run_scaled(main, scale)
+
+
+def on_a_rig(
+    flavour: Flavour,
+    state_dir: Path,
+    attack: Callable[[Rig], Awaitable[T]],
+    scale: float = TIME_SCALE,
+) -> T:
+    """``attack`` on a fresh :class:`Rig` (its result: the figures, or what holds them)."""
+
+    async def main() -> T:
+        async with Rig(flavour, state_dir) as rig:
+            return await attack(rig)
+
+    result: T = run(main(), scale)
+    return result
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -535,9 +552,14 @@ class Rig:
 
     async def fly_encounter(self, *, restore_within_s: float = 150.0) -> FlightScore:
         """Fly past the closest approach until the daemon has restored the operator's
-        mission; the score of the flight."""
+        mission and the ground station has heard it (the alert goes out after the
+        upload, at the STATUSTEXT rate); the score of the flight."""
         await self.fly_until(CPA_S + 20.0)
         await self.until(lambda: self.restores(), restore_within_s, "restore")
+        said = "DAA: clear of traffic, mission restored"
+        await self.until(
+            lambda: self.gcs.texts().count(said) >= len(self.restores()), 10.0, repr(said)
+        )
         return self.score()
 
     def figures(self, attack: str, score: FlightScore | None = None, **notes: object) -> Figures:

@@ -27,7 +27,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import test_failsafe_traffic as traffic
-from failsafe import TIME_SCALE, Figures, Rig, run, table
+from failsafe import TIME_SCALE, Figures, Rig, on_a_rig, table
 from test_failsafe_edits import edit_before_the_conflict, edit_mid_avoidance
 from test_failsafe_link import heartbeat_spoof, restore_under_mission_spoof
 from test_failsafe_restart import (
@@ -102,17 +102,14 @@ def measure(attack: Attack) -> Figures:
     with tempfile.TemporaryDirectory() as tmp:
         state_dir = locked_dir(Path(tmp)) if attack.locked else Path(tmp)
 
-        async def main() -> Figures:
-            async with Rig(attack.flavour, state_dir) as rig:
-                return _figures(await attack.fly(rig))
-
         t = time.monotonic()
-        figures: Figures = run(main(), attack.scale)
+        figures = _figures(on_a_rig(attack.flavour, state_dir, attack.fly, attack.scale))
         wall = time.monotonic() - t
         if attack.locked:
             state_dir.chmod(0o700)
     notes = {**figures.notes, "wall_s": f"{wall:.0f}"}
-    return replace(figures, attack=f"{attack.name}: {figures.attack}", notes=notes)
+    name = f"{attack.name}: {figures.attack} (x{attack.scale:g} clock)"
+    return replace(figures, attack=name, notes=notes)
 
 
 def first_line(exc: BaseException) -> str:

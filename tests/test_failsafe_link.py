@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from failsafe import CPA_S, DAEMON_COMPONENT, Figures, Rig, run
+from failsafe import CPA_S, DAEMON_COMPONENT, Figures, Rig, on_a_rig
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sepassured.mavlink.codec import MavCodec
@@ -140,14 +140,7 @@ async def heartbeat_spoof(rig: Rig) -> Spoofed:
 
 @pytest.fixture(scope="module", params=["ardupilot", "px4"])
 def spoofed(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Spoofed:
-    flavour: Flavour = request.param
-
-    async def main() -> Spoofed:
-        async with Rig(flavour, tmp_path_factory.mktemp(f"spoof-{flavour}")) as rig:
-            return await heartbeat_spoof(rig)
-
-    result: Spoofed = run(main())
-    return result
+    return on_a_rig(request.param, tmp_path_factory.mktemp("spoof"), heartbeat_spoof)
 
 
 def test_a_heartbeat_spoof_is_told_and_never_obeyed_or_answered(spoofed: Spoofed) -> None:
@@ -314,14 +307,8 @@ async def restore_under_mission_spoof(rig: Rig) -> MissionSpoofed:
 def mission_spoofed(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> MissionSpoofed:
-    flavour: Flavour = request.param
-
-    async def main() -> MissionSpoofed:
-        async with Rig(flavour, tmp_path_factory.mktemp(f"mspoof-{flavour}")) as rig:
-            return await restore_under_mission_spoof(rig)
-
-    result: MissionSpoofed = run(main())
-    return result
+    state_dir = tmp_path_factory.mktemp("mspoof")
+    return on_a_rig(request.param, state_dir, restore_under_mission_spoof)
 
 
 def test_a_spoofed_mission_stream_never_costs_separation_or_an_empty_mission(

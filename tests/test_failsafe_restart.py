@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from failsafe import CPA_S, Figures, Rig, run
+from failsafe import CPA_S, Figures, Rig, on_a_rig, run
 
 from sepassured.daemon import SHUTDOWN_BUDGET_S
-from sepassured.model.missions import Flavour, Mission
+from sepassured.model.missions import Mission
 from sepassured.reconcile import missions_match
 from sepassured.statefile import StateFile
 
@@ -81,14 +81,7 @@ async def autopilot_reboot(rig: Rig) -> Rebooted:
 
 @pytest.fixture(scope="module", params=["ardupilot", "px4"])
 def rebooted(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Rebooted:
-    flavour: Flavour = request.param
-
-    async def main() -> Rebooted:
-        async with Rig(flavour, tmp_path_factory.mktemp(f"reboot-{flavour}")) as rig:
-            return await autopilot_reboot(rig)
-
-    result: Rebooted = run(main())
-    return result
+    return on_a_rig(request.param, tmp_path_factory.mktemp("reboot"), autopilot_reboot)
 
 
 def test_an_autopilot_restart_that_lost_the_avoidance_is_avoided_again_at_once(
@@ -238,7 +231,8 @@ def test_sigterm_during_a_stuck_restore_keeps_trying_within_the_stop_timeout(
             assert rig.holds(rig.operator)  # it got through once the autopilot was free
             restore = rig.ap.uploads[-1]
             assert restore.time_s > (rig.t0 or 0.0) + CPA_S + BUSY_AFTER_SIGTERM_S
-            assert rig.gcs.texts()[-1] == "DAA: clear of traffic, mission restored"
+            restored = ["DAA: clear of traffic, mission restored"]  # heard a little later
+            await rig.until(lambda: rig.gcs.texts()[-1:] == restored, 5.0, "the restore told")
             assert rig.daemon is not None
             assert [c.action for c in rig.daemon.commands_sent] == ["default speed"]
             assert int(figures.notes["refused_on_exit"]) >= 2, figures  # it tried again
@@ -263,7 +257,9 @@ def test_sigterm_with_the_autopilot_busy_past_the_stop_timeout_leaves_the_avoida
             saved = StateFile.in_dir(rig.state_dir).load()
             assert saved is not None and saved.uploaded is not None
             assert missions_match(saved.operator, rig.operator)
-            assert "DAA: exiting, avoidance left in place" in rig.gcs.texts()
+            # the daemon's last words reach the ground station through the autopilot a
+            # few loop turns after it has gone
+            await rig.told("DAA: exiting, avoidance left in place", 5.0)
             await rig.until(lambda: not rig.ap.busy, 60.0, "the autopilot free")
             t = rig.ap.time_s
             await rig.start_daemon()

@@ -255,7 +255,7 @@ async def flood(rig: Rig) -> Figures:
     tx.close()
     ticks = [r.tick_ms for r in list(daemon.history)[ticks0:]]
     return rig.figures(
-        f"flood: {FLOOD_ICAOS} ICAOs at {FLOOD_RATE_HZ:g}/s (x{FLOOD_SCALE:g} clock)",
+        f"flood: {FLOOD_ICAOS} ICAOs at {FLOOD_RATE_HZ:g}/s",
         score,
         flood_reports=sent,
         flood_tick_p50_p99_ms=f"{percentile(ticks, 50):.1f} / {percentile(ticks, 99):.1f}",
