@@ -10,7 +10,6 @@ ground station hears the daemon, and a dropped connection is taken up again."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import socket
 from pathlib import Path
 from typing import Any
@@ -179,7 +178,6 @@ def test_the_telemetry_link_over_tcp_avoids_and_restores(
             assert texts[-1] == "DAA: clear of traffic, mission restored", texts
             if mode == "tcp":
                 assert int(figures.notes["connections"]) >= 2, figures  # it came back
-            with contextlib.suppress(KeyError):
                 assert float(figures.notes["reconnected_s"]) < 20.0, figures
 
     run(main())
