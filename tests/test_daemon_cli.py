@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,7 @@ from sepassured.statefile import StateFile
 from sepassured.traffic import report_from_state
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize(
     ("text", "expect"),
     [
@@ -49,11 +51,13 @@ def test_bad_config_exits_2_naming_the_key(
     assert err.startswith(f"sepassured run: {path}: ") and expect in err
 
 
+@pytest.mark.fast
 def test_missing_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["run", "--config", str(tmp_path / "none.yaml")]) == 2
     assert "none.yaml: no such file" in capsys.readouterr().err
 
 
+@pytest.mark.fast
 def test_json_log_lines_carry_the_structured_fields() -> None:
     record = logging.LogRecord("sepassured.daemon", logging.INFO, __file__, 1,
                                "replan: %s", ("upload",), None)  # fmt: skip
@@ -112,9 +116,9 @@ def test_run_command_against_the_sim_autopilot_then_sigterm(tmp_path: Path) -> N
 
             reader = asyncio.create_task(read())
 
-            async def until(pred: object, timeout_s: float, what: str) -> None:
+            async def until(pred: Callable[[], bool], timeout_s: float, what: str) -> None:
                 deadline = time.monotonic() + timeout_s
-                while not pred():  # type: ignore[operator]
+                while not pred():
                     if time.monotonic() > deadline or proc.returncode is not None:
                         err = b"" if proc.stderr is None else await proc.stderr.read()
                         raise AssertionError(f"no {what}: {lines[-5:]} {err[-2000:]!r}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import asyncio
 import socket
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 from failsafe import Figures, Rig, run
@@ -50,7 +50,7 @@ class TcpBridge(asyncio.DatagramProtocol):
         self.tasks: list[asyncio.Future[None]] = []
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.udp = transport  # type: ignore[assignment]
+        self.udp = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
         for w in self.writers:

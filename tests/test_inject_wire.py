@@ -13,7 +13,9 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -86,7 +88,7 @@ class Receiver(asyncio.DatagramProtocol):
         self.peer: tuple[str, int] | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport  # type: ignore[assignment]
+        self.transport = cast(asyncio.DatagramTransport, transport)  # a datagram endpoint's
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         self.peer = addr
@@ -121,13 +123,17 @@ async def settle() -> None:
     await asyncio.sleep(0)
 
 
-def path_error(frame: PathFrame, report: TrafficReport, truth: IntruderState, t: float):
+def path_error(
+    frame: PathFrame, report: TrafficReport, truth: IntruderState, t: float
+) -> tuple[float, float]:
     x, y, z = frame.to_path(report.lat_deg, report.lon_deg, report.altitude_m)
     tx, ty, tz = truth.position_at(t)
     return math.hypot(x - tx, y - ty), z - tz
 
 
 def check_velocity(frame: PathFrame, r: TrafficReport, truth: IntruderState, tol: float) -> None:
+    assert r.heading_deg is not None and r.ground_speed_mps is not None
+    assert r.vertical_speed_mps is not None
     c = math.radians(r.heading_deg)
     v_n, v_e = r.ground_speed_mps * math.cos(c), r.ground_speed_mps * math.sin(c)
     vx, vy, _ = frame.velocity_to_path(r.lat_deg, r.lon_deg, v_n, v_e, 0.0)
@@ -135,6 +141,7 @@ def check_velocity(frame: PathFrame, r: TrafficReport, truth: IntruderState, tol
     assert abs(r.vertical_speed_mps - truth.velocity_mps[2]) < max(tol, 0.011)
 
 
+@pytest.mark.fast
 def test_perfect_reports_arrive_at_the_true_positions(scenario_file: Path) -> None:
     async def main() -> tuple[Receiver, Injector]:
         rx = await receiver()
@@ -197,6 +204,7 @@ def test_noisy_reports_stay_within_the_nacp_bounds(scenario_file: Path) -> None:
         errors.append(horizontal)
         assert horizontal < 2 * 92.6  # P(Rayleigh beyond 2x its 95 % radius) ~ 1e-5
         assert abs(vertical) < 25.0  # 25 ft quanta plus a few metres, plus 0.6 s of climb
+        assert got.altitude_m is not None
         steps = got.altitude_m / (25 * FT_M)
         assert abs(steps - round(steps)) < 1e-3
         assert got.simulated
@@ -230,6 +238,7 @@ def test_rate_and_time_scale(scenario_file: Path) -> None:
     assert float(np.median(gaps)) == pytest.approx(0.1, abs=0.03)  # 1 / (2 Hz x 5)
 
 
+@pytest.mark.fast
 def test_not_simulated_clears_the_flag(scenario_file: Path) -> None:
     async def main() -> Receiver:
         rx = await receiver()
@@ -301,7 +310,9 @@ async def fake_ownship() -> FakeOwnship:
     return proto
 
 
-def check_ownship_placement(fake_reports, inj: Injector, scenario_start_z: float) -> None:
+def check_ownship_placement(
+    fake_reports: Sequence[tuple[float, TrafficReport]], inj: Injector, scenario_start_z: float
+) -> None:
     # the course the wire can carry: GLOBAL_POSITION_INT velocity is in whole cm/s
     c = math.radians(FakeOwnship.COURSE)
     course = math.degrees(math.atan2(round(2000 * math.sin(c)), round(2000 * math.cos(c))))
@@ -345,6 +356,7 @@ def test_origin_from_ownship_on_the_same_link(scenario_file: Path) -> None:
     check_ownship_placement(fake.reports, inj, 1500.0)
 
 
+@pytest.mark.fast
 def test_origin_from_ownship_on_a_separate_link(scenario_file: Path) -> None:
     async def main() -> tuple[Receiver, Injector]:
         rx = await receiver()
@@ -372,6 +384,7 @@ def test_origin_from_ownship_on_a_separate_link(scenario_file: Path) -> None:
     check_ownship_placement(rx.reports, inj, 1500.0)
 
 
+@pytest.mark.fast
 def test_ownship_never_heard_is_a_link_error(scenario_file: Path) -> None:
     async def main() -> None:
         silent = await receiver()  # hears our heartbeats, never answers
@@ -389,6 +402,7 @@ def test_ownship_never_heard_is_a_link_error(scenario_file: Path) -> None:
     asyncio.run(main())
 
 
+@pytest.mark.fast
 def test_bad_inputs_are_input_errors(scenario_file: Path) -> None:
     table3 = load_scenario(bundled_scenario_path("paper_table3"))
     with pytest.raises(ScenarioError, match="origin: missing"):
@@ -401,6 +415,7 @@ def test_bad_inputs_are_input_errors(scenario_file: Path) -> None:
         Injector(load_scenario(scenario_file), "udpout:127.0.0.1:9", time_scale=-1.0)
 
 
+@pytest.mark.fast
 def test_placement_from_an_origin_off_the_start(tmp_path: Path) -> None:
     """A scenario whose start is not at its origin and whose path is not along y."""
     text = SCENARIO.replace(
@@ -500,6 +515,7 @@ def test_cli_ctrl_c_is_a_clean_exit(scenario_file: Path) -> None:
     assert "Traceback" not in err
 
 
+@pytest.mark.fast
 def test_cli_bad_input_exits_2() -> None:
     proc = _cli("paper_table3", "--to", "udpout:127.0.0.1:9", "--duration", "1")
     _out, err = proc.communicate(timeout=30)
@@ -510,6 +526,7 @@ def test_cli_bad_input_exits_2() -> None:
     assert proc.returncode == 2 and "--to" in err
 
 
+@pytest.mark.fast
 def test_a_seed_reproduces_the_noisy_stream(scenario_file: Path) -> None:
     async def once(seed: int) -> list[TrafficReport]:
         rx = await receiver()

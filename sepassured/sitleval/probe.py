@@ -32,7 +32,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sepassured.airframe import AirframeConfig, airframe_for
-from sepassured.errors import SepAssuredError, SitlError
+from sepassured.errors import SitlError
 from sepassured.geo import PathFrame
 from sepassured.model.missions import (
     SPEED_TYPE_AIRSPEED,
@@ -41,6 +41,7 @@ from sepassured.model.missions import (
     MavFrame,
     Mission,
     MissionItem,
+    change_speed_item,
     neutral_index,
     wire_seq,
 )
@@ -65,35 +66,11 @@ CLIMB_TIMEOUT_S = 400.0
 """Flying the probe mission's two legs (PX4's SIH plane: 13 m/s)."""
 
 
-def _speed_item(kind: int, speed: float) -> MissionItem:
-    return MissionItem(
-        seq=0,
-        command=MavCmd.DO_CHANGE_SPEED,
-        frame=MavFrame.MISSION,
-        param1=float(kind),
-        param2=speed,
-        param3=-1.0,
-    )
-
-
 class Probe(Harness):
     """The probe run (module docstring); ``run`` returns its recording."""
 
-    async def run(self) -> Recording:
-        self.opts.run_dir.mkdir(parents=True, exist_ok=True)
-        try:
-            await self._start_sitl()
-            await self._ground_station()
-            await self._fly_to_leg()
-            await self._probe()
-        except SepAssuredError as exc:
-            self.notes.append(str(exc))
-            self.say(f"error: {exc}")
-        except asyncio.CancelledError:
-            self.notes.append("interrupted")
-        finally:
-            await asyncio.shield(self._shutdown())
-        return self._recording()
+    async def _on_the_leg(self) -> None:
+        await self._probe()
 
     def _step(self, name: str, start: float, **what: Any) -> None:
         self.probe_steps.append({"step": name, "from": start, "to": time.monotonic(), **what})
@@ -174,7 +151,7 @@ class Probe(Harness):
         ):
             level = [self._ahead(5_000.0, alt), self._ahead(12_000.0, alt)]
             facts = await self._upload(
-                name, [_speed_item(kind, speed), *level], speed_type=kind, speed_mps=speed
+                name, [change_speed_item(kind, speed), *level], speed_type=kind, speed_mps=speed
             )
             await self._wait(STEP_S)
             self._step(name, facts.pop("upload_t"), **facts)
@@ -214,7 +191,7 @@ class Probe(Harness):
         items = [] if first else [self._ahead(AHEAD_M, alt_from)]
         items += [self._ahead(end, alt_to), self._ahead(end + 6_000.0, alt_to)]
         if speed is not None:
-            items.insert(0, _speed_item(*speed))
+            items.insert(0, change_speed_item(*speed))
         leg = {
             "from_m": start,
             "to_m": end,
