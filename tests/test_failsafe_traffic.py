@@ -154,12 +154,6 @@ def test_our_own_transponder_is_recognised_and_ignored(
     assert all(t <= OWN_FORGOTTEN_S for t in acts), (acts, texts)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="until the co-location check has 10 s of reports, the daemon plans against "
-    "its own transponder: 'no safe path', a best-effort climb uploaded (and the ground "
-    "station told 'conflict C0FFEE in 0s', 'best effort vs C0FFEE,F10000')",
-)
 def test_nothing_is_flown_for_our_own_transponder_before_it_is_recognised(
     own: tuple[Figures, list[str], list[float]],
 ) -> None:

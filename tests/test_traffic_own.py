@@ -51,10 +51,15 @@ def ownship(t: float) -> OwnshipState:
 
 
 def fly(
-    truth: Truth, seed: int, seconds: int = 120, altitude_type: int = AltitudeType.GEOMETRIC
+    truth: Truth,
+    seed: int,
+    seconds: int = 120,
+    altitude_type: int = AltitudeType.GEOMETRIC,
+    pictured: list[bool] | None = None,
 ) -> tuple[TrackTable, list[bool]]:
     """``truth``'s reports into a table beside the ownship; per second, whether the
-    table held a track of it."""
+    table held a track of it (and, into ``pictured``, whether the picture handed to the
+    guardian had it)."""
     table = TrackTable(TrafficConfig())
     ident = {"X": IntruderIdentity(icao_address=OWN_ICAO, callsign="")}
     gen = AdsbGenerator(
@@ -65,7 +70,10 @@ def fly(
         t = float(k)
         for r in gen.reports([truth(t)], t):
             table.update(r, t, ownship(t))
-        held.append(any(tr.icao_address == OWN_ICAO for tr in table.prune(t + 0.5, ownship(t))))
+        shown = table.prune(t + 0.5, ownship(t))
+        held.append(table.get(OWN_ICAO) is not None)
+        if pictured is not None:
+            pictured.append(any(tr.icao_address == OWN_ICAO for tr in shown))
     return table, held
 
 
@@ -74,10 +82,14 @@ def test_our_own_transponder_is_found_and_ignored_once(
     seed: int, caplog: pytest.LogCaptureFixture
 ) -> None:
     caplog.set_level(logging.WARNING, logger="sepassured.traffic")
-    table, held = fly(own_truth, seed)
+    pictured: list[bool] = []
+    table, held = fly(own_truth, seed, pictured=pictured)
     found_at = held.index(False)
     assert 10 <= found_at <= 30, held  # 10 s of reports in a row at the least
     assert not any(held[found_at:])  # ignored from then on, through the turn
+    # never handed to the guardian, not even before it was found: every report of it
+    # so far flew with us
+    assert not any(pictured), pictured
     assert table.own_transponders == {OWN_ICAO}
     alerts = table.drain_alerts()
     assert [(a.kind, a.icao_address) for a in alerts] == [("own_transponder", OWN_ICAO)]
@@ -160,3 +172,27 @@ def test_a_track_of_our_transponder_built_without_ownship_goes_once_it_is_back()
     )
     (r,) = gen.reports([far], 32.0)
     assert table.update(r, 32.0, ownship(32.0)) is not DropReason.OWN_TRANSPONDER
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("seed", range(3))
+def test_a_track_first_heard_at_the_ownship_is_shown_once_it_is_seen_elsewhere(
+    seed: int,
+) -> None:
+    """Held out of the picture while every report flies with us (our transponder until
+    proven otherwise), handed to the guardian from the first report outside the gates:
+    an aircraft that leaves us at 20 m/s is traffic within seconds, and stays traffic."""
+    truth = _offset(0.0, 0.0, 0.0, dvx=0.0, dvy=20.0, t0=75.0)
+    table = TrackTable(TrafficConfig())
+    ident = {"X": IntruderIdentity(icao_address=OWN_ICAO, callsign="")}
+    gen = AdsbGenerator(FRAME, AdsbErrorModel(), seed=seed, identities=ident)
+    pictured = []
+    for k in range(75, 120):
+        t = float(k)
+        for r in gen.reports([truth(t)], t):
+            table.update(r, t, ownship(t))
+        pictured.append(any(tr.icao_address == OWN_ICAO for tr in table.prune(t + 0.5, ownship(t))))
+    shown_at = pictured.index(True)
+    assert shown_at <= 15, pictured  # 20 m/s: out of the ~175 m gates within 9 s
+    assert all(pictured[shown_at:]), pictured
+    assert table.own_transponders == frozenset()

@@ -20,6 +20,12 @@ aircraft crawling *through* the ownship's position was taken for it in none of 1
 passes at 7 m/s, 3 at 5 m/s and 44 at 3 m/s. One that flies in formation inside the
 gates (some 175 m and 60 m: a near-midair-collision volume) is taken for it: that is
 the limit of what ADS-B can tell apart, and it was avoided long before it got there.
+
+While the run lasts, a track *every* report of which has flown with the ownship is held
+out of the guardian's picture (``TrackTable.prune``): before it is recognised our own
+transponder would otherwise be planned against ('no safe path', a best-effort climb),
+and an aircraft never heard anywhere but inside the gates is already a near-midair
+collision that no replan undoes. Its first report elsewhere makes it traffic for good.
 """
 
 from __future__ import annotations

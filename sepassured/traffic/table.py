@@ -60,6 +60,10 @@ class _State:
     """(threat score, or inf without an ownship; minus the report time): larger gives way."""
     turn: TurnEstimator = field(default_factory=TurnEstimator)
     streak: Streak = field(default_factory=Streak)
+    only_with_ownship: bool = True
+    """Every report of the track so far has flown with the ownship (its streak was never
+    broken): it is held out of the picture until it is either found to be our own
+    transponder or seen anywhere else (see ``TrackTable.prune``)."""
 
 
 @dataclass(slots=True)
@@ -388,6 +392,7 @@ class TrackTable:
         gap = velocity_gap(obs, own) if at_ownship(obs, own, self.config) else None
         if gap is None:
             streak.reset()
+            self._state[key].only_with_ownship = False
             return False
         if not streak.add(obs.time_s, *gap):
             return False
@@ -468,7 +473,17 @@ class TrackTable:
         self._ranking = [(-st.rank[0], -st.rank[1], k) for k, st in self._state.items()]
         heapq.heapify(self._ranking)
         order = sorted(range(len(keys)), key=lambda i: (scores[i], keys[i]))
-        return tuple(tracks[i] for i in order)
+        return tuple(tracks[i] for i in order if not self._with_ownship_so_far(keys[i]))
+
+    def _with_ownship_so_far(self, key: Key) -> bool:
+        """A track heard only ever where the ownship is, flying with it: our own
+        transponder until the co-location check (``OWN_SUSTAIN_S``) says so, or a
+        report elsewhere says otherwise. It is not handed to the guardian meanwhile:
+        a plan against it is a plan against ourselves ('no safe path', a best effort),
+        and an aircraft that was never anywhere but inside those gates (some 175 m and
+        60 m) is already a near-midair collision that no replan can undo."""
+        state = self._state[key]
+        return state.only_with_ownship and state.streak.reports > 0
 
 
 def _split(obs: Track, other: Track, miss: float) -> TrafficAlert:
