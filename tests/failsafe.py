@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import os
@@ -28,7 +29,7 @@ import time
 from collections.abc import Awaitable, Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, TypeVar, cast
 
 from sepassured.config import Config
 from sepassured.daemon import Daemon
@@ -37,12 +38,14 @@ from sepassured.inject import Injector, placement_from_origin, scenario_intruder
 from sepassured.mavlink.codec import MavCodec
 from sepassured.model.events import Collision, Heartbeat, StatusText
 from sepassured.model.missions import Flavour, Mission
+from sepassured.model.plan import IntruderState
 from sepassured.reconcile import missions_match
 from sepassured.scenario import Scenario, load_scenario
-from sepassured.sim.adsb import default_identities
+from sepassured.sim.adsb import AdsbErrorModel, AdsbGenerator, IntruderIdentity, default_identities
 from sepassured.sim.autopilot import SimAutopilot
 from sepassured.sim.clock import run_scaled
 
+T = TypeVar("T")
 ROOT = Path(__file__).resolve().parent.parent
 HEAD_ON = load_scenario(ROOT / "sitl" / "scenarios" / "sitl_head_on.yaml")
 TIME_SCALE = float(os.environ.get("SEPASSURED_FAILSAFE_TIME_SCALE", "20"))
@@ -63,6 +66,22 @@ connection takes about a wall second: 40 at x40)."""
 def run(main: Awaitable[Any], scale: float = TIME_SCALE) -> Any:
     """Run ``main`` on the accelerated loop."""
     return run_scaled(main, scale)
+
+
+def on_a_rig(
+    flavour: Flavour,
+    state_dir: Path,
+    attack: Callable[[Rig], Awaitable[T]],
+    scale: float = TIME_SCALE,
+) -> T:
+    """``attack`` on a fresh :class:`Rig` (its result: the figures, or what holds them)."""
+
+    async def main() -> T:
+        async with Rig(flavour, state_dir) as rig:
+            return await attack(rig)
+
+    result: T = run(main(), scale)
+    return result
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -105,12 +124,19 @@ class GroundStation(asyncio.DatagramProtocol):
             and h.t_s >= since_s
         ]
 
-    def first(self, part: str, since_s: float = -math.inf) -> float | None:
-        """When the daemon first said something containing ``part``."""
+    def mark(self) -> int:
+        """How much has been heard so far (for ``first(after=...)``)."""
+        return len(self.heard)
+
+    def first(self, part: str, since_s: float = -math.inf, after: int = 0) -> float | None:
+        """When the daemon first said something containing ``part`` (at or after the
+        autopilot's time ``since_s``, and after the ``after`` first messages heard: the
+        autopilot's clock moves in steps, so a message heard in the step a test acts in
+        has that step's time too)."""
         return next(
             (
                 h.t_s
-                for h in self.heard
+                for h in self.heard[after:]
                 if isinstance(h.event, StatusText)
                 and h.event.component_id == DAEMON_COMPONENT
                 and part in h.event.text
@@ -153,6 +179,57 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+class Emitter:
+    """One transponder as a receiver hears it: ADSB_VEHICLE of ``truth(t)`` (the path
+    frame's state at scenario time ``t``) at ``rate_hz`` with the 91.227 error model,
+    from its own UDP socket into the autopilot, which forwards it to the daemon.
+    ``sent`` counts the reports."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        truth: Callable[[float], IntruderState],
+        ident: IntruderIdentity,
+        *,
+        rate_hz: float = 1.0,
+        start_s: float = 0.0,
+        stop_s: float = math.inf,
+        system_id: int = 77,
+        seed: int = 7,
+    ) -> None:
+        self.rig = rig
+        self.truth = truth
+        self.rate_hz = rate_hz
+        self.start_s, self.stop_s = start_s, stop_s
+        self.gen = AdsbGenerator(
+            rig.encounter.frame,
+            AdsbErrorModel.from_quality(rig.encounter.scenario.adsb),
+            seed=seed,
+            identities={"emitter": ident},
+        )
+        self.codec = MavCodec(system_id=system_id, component_id=156)
+        self.sent = 0
+
+    async def run(self) -> None:
+        rig = self.rig
+        loop = asyncio.get_running_loop()
+        tx, _ = await loop.create_datagram_endpoint(
+            asyncio.DatagramProtocol, remote_addr=("127.0.0.1", rig.ap.ports[0])
+        )
+        try:
+            await rig.fly_until(self.start_s)
+            next_t = rig.t
+            while rig.t < self.stop_s:
+                state = dataclasses.replace(self.truth(rig.t), id="emitter")
+                for report in self.gen.reports([state], rig.t):
+                    tx.sendto(self.codec.encode(report))
+                    self.sent += 1
+                next_t += 1.0 / self.rate_hz
+                await asyncio.sleep(max(0.0, next_t - rig.t))
+        finally:
+            tx.close()
 
 
 def rss_mb() -> float:
@@ -391,21 +468,32 @@ class Rig:
         ids = [i.id for i in self.encounter.scenario.intruders]
         return default_identities(ids)[ids[index]].icao_address
 
-    def intruder_at(self, t_s: float, index: int = 0) -> tuple[float, float, float]:
-        """The intruder's true position (lat_deg, lon_deg, alt_msl_m) at scenario time."""
+    def intruder(self, index: int = 0) -> IntruderState:
+        """The scenario's intruder in the path frame (its position at scenario time 0)."""
         origin = self.encounter.scenario
-        i = scenario_intruders(origin, placement_from_origin(origin))[index]
-        x, y, z = (p + v * t_s for p, v in zip(i.position_m, i.velocity_mps, strict=True))
-        lat, lon, alt = self.encounter.frame.to_geodetic(x, y, z)
-        return float(lat), float(lon), float(alt)
+        return scenario_intruders(origin, placement_from_origin(origin))[index]
 
-    def intruder_velocity_ned(self, t_s: float, index: int = 0) -> tuple[float, float, float]:
-        """The intruder's true velocity (north, east, down m/s) at scenario time ``t_s``."""
-        origin = self.encounter.scenario
-        i = scenario_intruders(origin, placement_from_origin(origin))[index]
-        lat, lon, _ = self.intruder_at(t_s, index)
-        n, e, d = self.encounter.frame.velocity_to_ned(lat, lon, *i.velocity_mps)
-        return float(n), float(e), float(d)
+    def ownship_truth(self, t_s: float) -> IntruderState:
+        """The ownship's true state now, as a path-frame state (``t_s`` its time)."""
+        s = self.ap.state
+        frame = self.encounter.frame
+        x, y, z = frame.to_path(s.lat_deg, s.lon_deg, s.alt_msl_m)
+        north, east, down = s.velocity_ned_mps
+        vx, vy, vz = frame.velocity_to_path(s.lat_deg, s.lon_deg, north, east, -down)
+        return IntruderState(
+            id="ownship",
+            position_m=(float(x), float(y), float(z)),
+            velocity_mps=(float(vx), float(vy), float(vz)),
+            time_s=t_s,
+        )
+
+    def emit(
+        self, truth: Callable[[float], IntruderState], ident: IntruderIdentity, **kw: Any
+    ) -> Emitter:
+        """Start an :class:`Emitter` (until the rig closes)."""
+        emitter = Emitter(self, truth, ident, **kw)
+        self.background(emitter.run(), f"emit-{ident.icao_address:06X}")
+        return emitter
 
     # ------------------------------------------------------------------ waiting, looking
 
@@ -421,11 +509,16 @@ class Rig:
             await asyncio.sleep(0.25)
         return self.ap.time_s
 
-    async def told(self, part: str, within_s: float, since_s: float = -math.inf) -> float:
-        """Wait until the ground station heard the daemon say ``part`` (after the
-        autopilot's time ``since_s``); when it did."""
-        await self.until(lambda: self.gcs.first(part, since_s) is not None, within_s, repr(part))
-        heard = self.gcs.first(part, since_s)
+    async def told(
+        self, part: str, within_s: float, since_s: float = -math.inf, after: int = 0
+    ) -> float:
+        """Wait until the ground station heard the daemon say ``part`` (at or after the
+        autopilot's time ``since_s``, after ``after`` messages: ``GroundStation.mark``);
+        when it did."""
+        await self.until(
+            lambda: self.gcs.first(part, since_s, after) is not None, within_s, repr(part)
+        )
+        heard = self.gcs.first(part, since_s, after)
         assert heard is not None
         return heard
 
@@ -459,9 +552,14 @@ class Rig:
 
     async def fly_encounter(self, *, restore_within_s: float = 150.0) -> FlightScore:
         """Fly past the closest approach until the daemon has restored the operator's
-        mission; the score of the flight."""
+        mission and the ground station has heard it (the alert goes out after the
+        upload, at the STATUSTEXT rate); the score of the flight."""
         await self.fly_until(CPA_S + 20.0)
         await self.until(lambda: self.restores(), restore_within_s, "restore")
+        said = "DAA: clear of traffic, mission restored"
+        await self.until(
+            lambda: self.gcs.texts().count(said) >= len(self.restores()), 10.0, repr(said)
+        )
         return self.score()
 
     def figures(self, attack: str, score: FlightScore | None = None, **notes: object) -> Figures:
