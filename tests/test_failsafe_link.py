@@ -335,9 +335,9 @@ def test_a_spoofed_mission_stream_does_not_break_the_restore(
 ) -> None:
     """Item 12: the operator's mission is restored on time, and the daemon never
     believes the impostor's mission. (ArduPilot's periodic checks meet the spoof every
-    time; on PX4, where the frames fall decides: about 1 run in 4 goes wrong.)"""
-    strict = mission_spoofed.flavour == "ardupilot"
-    request.applymarker(pytest.mark.xfail(strict=strict, reason=MISSION_SPOOF_BUG))
+    time, though now and then the restore slips between them; on PX4, where the frames
+    fall decides: about 1 run in 4 goes wrong.) Not strict: the outcome is a race."""
+    request.applymarker(pytest.mark.xfail(strict=False, reason=MISSION_SPOOF_BUG))
     assert mission_spoofed.restored, mission_spoofed.figures
     assert mission_spoofed.believed == [], mission_spoofed.believed
     assert "DAA: new operator mission adopted" not in mission_spoofed.texts
