@@ -60,6 +60,9 @@ RETRY_S = 1.0
 """Pause between restore attempts on shutdown (a BUSY autopilot, lost datagrams)."""
 UPLOAD_MARGIN_S = 5.0
 """Added to the adapter's own worst case (timeouts x attempts + backoff + verify)."""
+TOTAL_FRESH_S = 5.0
+"""A MISSION_CURRENT.total heard within this long of a download's end vouches for (or
+against) the download's item count."""
 
 Alert = Callable[[int, str], None]
 
@@ -119,6 +122,8 @@ class MissionKeeper:
         self._expect_new_id = True
         self._last_seen_id: int | None = None
         """The latest MISSION_CURRENT.mission_id heard."""
+        self._last_total: tuple[int, float] | None = None
+        """The latest MISSION_CURRENT.total (from the bound autopilot) and when."""
         self._id_at_download: int | None = None
         """The id heard when the download now believed began (``NO_ID_YET``: none was
         heard; None: the belief comes from an upload of ours)."""
@@ -203,6 +208,8 @@ class MissionKeeper:
         g = self.guardian
         if mc.mission_id is not None:
             self._last_seen_id = mc.mission_id
+        if mc.total is not None:
+            self._last_total = (mc.total, now_s)
         if self.flavour is None or g is None:
             return
         if mc.mission_id is not None:
@@ -249,6 +256,16 @@ class MissionKeeper:
         if self._counts_home is None and mc.total is not None and believed is not None:
             self._counts_home = mc.total == len(believed.items) + 1
         self.current_index = neutral_index(mc.seq, self.flavour)
+
+    def _count_vouched_for(self, downloaded: Mission, now_s: float) -> bool:
+        """Whether the downloaded item count agrees with the MISSION_CURRENT.total the
+        bound autopilot sent last (over the telemetry link, which believes only the
+        autopilot's own source; the MAVSDK link takes any sender on its port, so a
+        spoofed MISSION_COUNT(0) there gives an empty download). True when no fresh
+        total is known."""
+        if self._last_total is None or now_s - self._last_total[1] > TOTAL_FRESH_S:
+            return True
+        return self._last_total[0] in self._expected_totals(downloaded)
 
     def _expected_totals(self, mission: Mission) -> set[int]:
         """MISSION_CURRENT.total values that mean ``mission`` is on the autopilot.
@@ -310,6 +327,19 @@ class MissionKeeper:
                 loop.call_later(SYNC_RETRY_S, self.request_sync, reason)
                 return False
             self.counters["downloads"] += 1
+            if not self._count_vouched_for(downloaded, loop.time()):
+                self.counters["downloads_inconsistent"] += 1
+                log.warning(
+                    "mission download (%s): %d items, but the autopilot's MISSION_CURRENT "
+                    "shows %d: not believed (a transfer crossed by another sender, or an "
+                    "edit under way); retrying in %g s",
+                    reason,
+                    len(downloaded.items),
+                    self._last_total[0] if self._last_total else -1,
+                    SYNC_RETRY_S,
+                )
+                loop.call_later(SYNC_RETRY_S, self.request_sync, reason)
+                return False
             self._expect_new_id, self._id_at_download = True, seen
             rec = reconcile(downloaded, self.saved, g.on_autopilot, self.journal)
             flying = g.avoidance

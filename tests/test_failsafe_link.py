@@ -323,21 +323,26 @@ def test_a_spoofed_mission_stream_never_costs_separation_or_an_empty_mission(
 
 MISSION_SPOOF_BUG = (
     "MAVSDK takes MISSION_COUNT/MISSION_ACK from any sender on its port as the "
-    "autopilot's: downloads come back empty or truncated (the daemon believes 'no "
-    "mission' or adopts a 1-item 'new operator's mission' and tells the ground "
-    "station), uploads fail with PROTOCOL_ERROR, ArduPilot is left half-written and "
-    "repaired, the restore is retried for a minute or more"
+    "autopilot's: the downloads it crosses are refused (their item count against "
+    "MISSION_CURRENT.total) and retried, so on ArduPilot, whose restore waits for a "
+    "download, the restore often comes late (the avoidance stays flown meanwhile)"
 )
+
+
+def test_a_spoofed_mission_stream_is_never_believed(mission_spoofed: MissionSpoofed) -> None:
+    """Item 12: whatever the spoof makes of a download (empty, truncated), the daemon
+    never believes it: no 'no mission', no 1-item 'new operator's mission', nothing
+    told to the ground station (the item count is checked against the MISSION_CURRENT
+    of the bound autopilot on the telemetry link)."""
+    assert mission_spoofed.believed == [], mission_spoofed.believed
+    assert "DAA: new operator mission adopted" not in mission_spoofed.texts
 
 
 def test_a_spoofed_mission_stream_does_not_break_the_restore(
     mission_spoofed: MissionSpoofed, request: pytest.FixtureRequest
 ) -> None:
-    """Item 12: the operator's mission is restored on time, and the daemon never
-    believes the impostor's mission. (ArduPilot's periodic checks meet the spoof every
-    time, though now and then the restore slips between them; on PX4, where the frames
-    fall decides: about 1 run in 4 goes wrong.) Not strict: the outcome is a race."""
+    """Item 12: the operator's mission is restored on time. (ArduPilot's periodic checks
+    and its sync before a restore meet the spoof; about one run in two the restore is
+    late. PX4, with opaque ids, needs no download to restore.) Not strict: a race."""
     request.applymarker(pytest.mark.xfail(strict=False, reason=MISSION_SPOOF_BUG))
     assert mission_spoofed.restored, mission_spoofed.figures
-    assert mission_spoofed.believed == [], mission_spoofed.believed
-    assert "DAA: new operator mission adopted" not in mission_spoofed.texts
