@@ -146,6 +146,10 @@ def load_yaml(text: str, source: str, error: ErrorType) -> Any:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         where = f"line {mark.line + 1} column {mark.column + 1}: " if mark is not None else ""
+        if "nesting depth" in problem:
+            # libyaml's own limit (PyYAML 6.0.4+: 1,000 levels) met before ours: the
+            # same fault, said the same way whichever PyYAML is installed
+            problem = f"nested deeper than {MAX_DEPTH} levels"
         raise error(source, "", f"not valid YAML: {where}{problem}") from None
     except RecursionError:  # pragma: no cover - MAX_DEPTH stops it first
         raise error(source, "", f"not valid YAML: nested deeper than {MAX_DEPTH} levels") from None
