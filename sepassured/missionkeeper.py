@@ -258,30 +258,14 @@ class MissionKeeper:
         self.current_index = neutral_index(mc.seq, self.flavour)
 
     def _count_vouched_for(self, downloaded: Mission, now_s: float) -> bool:
-        """Whether the downloaded item count agrees with the MISSION_CURRENT.total the
-        bound autopilot sent last (over the telemetry link, which believes only the
-        autopilot's own source; the MAVSDK link takes any sender on its port, so a
-        spoofed MISSION_COUNT(0) there gives an empty download). True when no fresh
-        total is known."""
+        """Whether the count agrees with the bound autopilot's fresh MISSION_CURRENT.total
+        (MAVSDK takes any sender: a spoofed MISSION_COUNT(0) empties a download)."""
         if self._last_total is None or now_s - self._last_total[1] > TOTAL_FRESH_S:
             return True
         return self._last_total[0] in self._expected_totals(downloaded)
 
     def _expected_totals(self, mission: Mission) -> set[int]:
-        """MISSION_CURRENT.total values that mean ``mission`` is on the autopilot.
-
-        The MAVLink definition excludes a home item from ``total`` and ArduPilot does so
-        (GCS_Common.cpp ``send_mission_current``), as does PX4 (it has none); a sender
-        that counts ArduPilot's home too (older firmware) is accepted as well: the first
-        MISSION_CURRENT after the first download says which convention this autopilot
-        follows, and from then on only that one is accepted.
-        """
-        n = len(mission.items)
-        if self.flavour != "ardupilot":
-            return {n}
-        if self._counts_home is None:
-            return {n, n + 1}
-        return {n + 1} if self._counts_home else {n}
+        return expected_totals(len(mission.items), self.flavour, self._counts_home)
 
     # ---------------------------------------------------------------- the worker
 
@@ -552,3 +536,20 @@ class MissionKeeper:
 def kv(fields: Mapping[str, object]) -> str:
     """``key=value`` pairs for a text log line (the JSON formatter writes the fields)."""
     return " ".join(f"{k}={v}" for k, v in fields.items() if k != "event" and v is not None)
+
+
+def expected_totals(items: int, flavour: Flavour | None, counts_home: bool | None) -> set[int]:
+    """MISSION_CURRENT.total values that mean a mission of ``items`` items is on the
+    autopilot.
+
+    The MAVLink definition excludes a home item from ``total`` and ArduPilot does so
+    (GCS_Common.cpp ``send_mission_current``), as does PX4 (it has none); a sender that
+    counts ArduPilot's home too (older firmware) is accepted as well until
+    ``counts_home`` is known: the first MISSION_CURRENT after the first download says
+    which convention this autopilot follows, and from then on only that one is accepted.
+    """
+    if flavour != "ardupilot":
+        return {items}
+    if counts_home is None:
+        return {items, items + 1}
+    return {items + 1} if counts_home else {items}
