@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -230,9 +231,13 @@ def test_deeply_nested_scenario_is_one_line_exit_2(tmp_path: Path, levels: int) 
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-500:]
     assert proc.stdout == ""
-    assert proc.stderr == (
-        f"sepassured plan: {path}: not valid YAML: line 1 column 70: nested deeper than 64 levels\n"
-    )
+    # the column is where the parser noticed: ours at the 65th level (column 70), or
+    # libyaml's own limit first on PyYAML 6.0.4+ (column 1006)
+    assert re.fullmatch(
+        rf"sepassured plan: {re.escape(str(path))}: not valid YAML: line 1 column \d+: "
+        r"nested deeper than 64 levels\n",
+        proc.stderr,
+    ), proc.stderr
 
 
 def test_console_script_runs() -> None:
