@@ -324,8 +324,9 @@ def test_a_spoofed_mission_stream_never_costs_separation_or_an_empty_mission(
 MISSION_SPOOF_BUG = (
     "MAVSDK takes MISSION_COUNT/MISSION_ACK from any sender on its port as the "
     "autopilot's: the downloads it crosses are refused (their item count against "
-    "MISSION_CURRENT.total) and retried, so on ArduPilot, whose restore waits for a "
-    "download, the restore often comes late (the avoidance stays flown meanwhile)"
+    "MISSION_CURRENT.total) and retried, but spoofed ACKs fail transfers and the sync "
+    "before an ArduPilot restore keeps meeting the spoof: the restore often comes late "
+    "(the avoidance stays flown meanwhile)"
 )
 
 
@@ -341,8 +342,8 @@ def test_a_spoofed_mission_stream_is_never_believed(mission_spoofed: MissionSpoo
 def test_a_spoofed_mission_stream_does_not_break_the_restore(
     mission_spoofed: MissionSpoofed, request: pytest.FixtureRequest
 ) -> None:
-    """Item 12: the operator's mission is restored on time. (ArduPilot's periodic checks
-    and its sync before a restore meet the spoof; about one run in two the restore is
-    late. PX4, with opaque ids, needs no download to restore.) Not strict: a race."""
+    """Item 12: the operator's mission is restored on time. (Spoofed ACKs fail the
+    restore's transfer, and ArduPilot's sync before a restore meets the spoof: about
+    one run in two the restore is late, on either autopilot.) Not strict: a race."""
     request.applymarker(pytest.mark.xfail(strict=False, reason=MISSION_SPOOF_BUG))
     assert mission_spoofed.restored, mission_spoofed.figures
