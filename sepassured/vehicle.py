@@ -67,6 +67,7 @@ class Vehicle:
         self._airspeed: tuple[float, float] | None = None  # (smoothed m/s, time)
         self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
         self._airspeed_since_s = 0.0  # the airspeed measured without a gap since then
+        self._first_airspeed_s: float | None = None  # the first airspeed ever measured
         self._wind_source = "none"  # the wind estimate it was measured against
         self._at_start = True  # no mission-mode change seen yet: the command in force stood
 
@@ -116,6 +117,8 @@ class Vehicle:
         if not math.isfinite(airspeed_mps):
             return
         old = self._airspeed
+        if self._first_airspeed_s is None:
+            self._first_airspeed_s = now_s
         if old is None or now_s - old[1] > AIRSPEED_STALE_S:
             self._airspeed = (airspeed_mps, now_s)
             self._airspeed_since_s = now_s
@@ -152,7 +155,10 @@ class Vehicle:
         measured = self.airspeed_mps(now_s)
         if measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S:
             return 1.0
-        if now_s - self._airspeed_since_s < START_SETTLE_S:
+        # settled once the airspeed has been measured that long at all: a mean started
+        # again on a new wind source (PX4's first WIND_COV, a second in) is already
+        # closer than 1 (PX4's SIH plane holds 0.91 of its trim)
+        if self._first_airspeed_s is None or now_s - self._first_airspeed_s < START_SETTLE_S:
             return 1.0
         return measured / commanded_mps
 

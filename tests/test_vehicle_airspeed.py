@@ -95,7 +95,7 @@ def test_started_in_the_mission_mode_but_then_left_it_the_start_rule_is_spent() 
     assert all(r == 1.0 for _t, r in ratios)
 
 
-@pytest.mark.parametrize("wind_after_s", [0.0, 1.0])
+@pytest.mark.parametrize("wind_after_s", [0.0, 1.0, 1.75])
 def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use(
     wind_after_s: float,
 ) -> None:
@@ -124,8 +124,10 @@ def test_the_airspeed_held_is_the_ground_velocity_less_the_wind_the_nodes_use(
                                 alt_msl_m=584.0), t)  # fmt: skip
     # The first WIND may come a second after the start (it is sent at 1 Hz): what was
     # measured against the wind derived from VFR_HUD until then does not count, and the
-    # ratio is right START_SETTLE_S after it (the first upload came 2-3 s after start).
-    until_s = wind_after_s + START_SETTLE_S + 0.5
+    # ratio is right from the next VFR_HUD on once START_SETTLE_S have passed since the
+    # first (the first upload came 2-3 s after start; on PX4 SITL, waiting another
+    # START_SETTLE_S after its first WIND_COV timed the first avoidance at ratio 1: 273 m)
+    until_s = max(wind_after_s + 0.5, START_SETTLE_S + 0.25)
     while t < until_s:
         vehicle.update(fix, t)
         vehicle.update(
