@@ -119,7 +119,7 @@ def test_the_clairvoyant_table_tells_the_true_future() -> None:
     # the guardian plans in a frame from a point 2 km north, along a course of 30 deg
     here = truth_frame.to_geodetic(0.0, 2000.0, 300.0)
     frame = PathFrame.from_origin(float(here[0]), float(here[1]), 300.0, 30.0)
-    (state,) = table.intruders(frame, 60.0, time_s=60.0)
+    (state,) = table.picture(60.0).intruders(frame, 60.0, time_s=60.0)
     assert state.trajectories and state.time_s == 60.0
     for when in (60.0, 100.0, 170.5, 299.0):
         want = np.array(

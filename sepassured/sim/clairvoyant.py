@@ -53,35 +53,21 @@ def _knots(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return np.array(sorted(keep))
 
 
-class ClairvoyantTable(TrackTable):
-    """A track table whose :meth:`picture` is the true futures (module docstring)."""
+@dataclasses.dataclass(frozen=True, slots=True)
+class TrueFutures:
+    """The guardian's ``Traffic`` of a :class:`ClairvoyantTable`: each true track's
+    knots, simplified once and put on the Earth once (a call only cuts them to the
+    look-ahead and puts them in the asked frame). The true tracks are fixed, so this is
+    as immutable as a ``TrafficPicture``."""
 
-    def __init__(
-        self,
-        config: TrafficConfig,
-        truths: Sequence[TrueTrack],
-        truth_frame: PathFrame,
-        horizon_s: float,
-    ) -> None:
-        super().__init__(config)
-        self.truths = tuple(truths)
-        self.truth_frame = truth_frame
-        """The frame the true tracks are in (the scenario's path frame on the Earth)."""
-        self.horizon_s = horizon_s
-        """How far ahead the futures are given (past it: straight on)."""
-        # each track's knots, simplified once and put on the Earth once: a call then only
-        # cuts them to the look-ahead and puts them in the asked frame
-        self._knots: list[tuple[np.ndarray, np.ndarray]] = []
-        for truth in self.truths:
-            keep = _knots(truth.time_s, truth.position_m)
-            pos = truth.position_m[keep]
-            lat, lon, alt = truth_frame.to_geodetic(pos[:, 0], pos[:, 1], pos[:, 2])
-            geo = np.column_stack([np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt)])
-            self._knots.append((truth.time_s[keep], geo))
+    ids: tuple[str, ...]
+    knots: tuple[tuple[np.ndarray, np.ndarray], ...]
+    """Per track: the knot times and their (lat_deg, lon_deg, alt_msl_m) rows."""
+    horizon_s: float
+    """How far ahead the futures are given (past it: straight on)."""
 
-    def picture(self, now_s: float, ownship: OwnshipState | None = None) -> TrueFutures:  # type: ignore[override]
-        """The true futures as the guardian's traffic (the reports fed in are not used)."""
-        return TrueFutures(self)
+    def __len__(self) -> int:
+        return len(self.ids)
 
     def intruders(
         self,
@@ -94,7 +80,7 @@ class ClairvoyantTable(TrackTable):
         """Every true intruder flying its true future, in ``frame``, at planner time
         ``time_s`` (which is ``now_s`` there)."""
         out = []
-        for truth, (times, geo) in zip(self.truths, self._knots, strict=True):
+        for ident, (times, geo) in zip(self.ids, self.knots, strict=True):
             # the simplified polyline from now (its point now interpolated in latitude and
             # longitude: centimetres off the straight line over a few kilometres)
             k = int(np.clip(np.searchsorted(times, now_s, side="right") - 1, 0, times.size - 2))
@@ -120,27 +106,32 @@ class ClairvoyantTable(TrackTable):
                 pad_h_m=PAD_H_M,
                 pad_v_m=PAD_V_M,
             )
-            out.append(IntruderState.following(truth.id, [trajectory], time_s))
+            out.append(IntruderState.following(ident, [trajectory], time_s))
         return tuple(out)
 
 
-@dataclasses.dataclass(frozen=True, slots=True)
-class TrueFutures:
-    """The guardian's ``Traffic`` of a :class:`ClairvoyantTable` (the true tracks are
-    fixed, so this is as immutable as a ``TrafficPicture``)."""
+class ClairvoyantTable(TrackTable):
+    """A track table whose :meth:`picture` is the true futures (module docstring)."""
 
-    table: ClairvoyantTable
-
-    def __len__(self) -> int:
-        return len(self.table.truths)
-
-    def intruders(
+    def __init__(
         self,
-        frame: PathFrame,
-        now_s: float,
-        ownship: OwnshipState | None = None,
-        *,
-        time_s: float = 0.0,
-    ) -> tuple[IntruderState, ...]:
-        """:meth:`ClairvoyantTable.intruders`."""
-        return self.table.intruders(frame, now_s, ownship, time_s=time_s)
+        config: TrafficConfig,
+        truths: Sequence[TrueTrack],
+        truth_frame: PathFrame,
+        horizon_s: float,
+    ) -> None:
+        super().__init__(config)
+        knots = []
+        for truth in truths:
+            keep = _knots(truth.time_s, truth.position_m)
+            pos = truth.position_m[keep]
+            lat, lon, alt = truth_frame.to_geodetic(pos[:, 0], pos[:, 1], pos[:, 2])
+            geo = np.column_stack([np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt)])
+            knots.append((truth.time_s[keep], geo))
+        self.futures = TrueFutures(tuple(t.id for t in truths), tuple(knots), horizon_s)
+        """The true futures (``truths`` in ``truth_frame``, the scenario's path frame on
+        the Earth), ``horizon_s`` ahead."""
+
+    def picture(self, now_s: float, ownship: OwnshipState | None = None) -> TrueFutures:  # type: ignore[override]
+        """The true futures as the guardian's traffic (the reports fed in are not used)."""
+        return self.futures
