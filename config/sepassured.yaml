@@ -246,6 +246,19 @@ traffic:
   threat_horizon_s: 120.0
   # At most this many of the most threatening tracks go to the planner. >= 1.
   max_planner_intruders: 32
+  # How a measurably turning track is predicted: straight (at its velocity), arc (on
+  # its turn) or envelope (straight, on its turn and on a turn two sigmas tighter; each
+  # is avoided when a path can clear them all).
+  turn_prediction: envelope
+  # A climbing or descending track may level off at any moment: avoid its level-offs
+  # near our altitude too (true/false).
+  level_off_prediction: true
+  # A climbing or descending track may change its rate by this much at any moment: the
+  # rates plus and minus this bound every such change and are avoided too (0: the
+  # reported rate only). A vertical speed >= 0.
+  vertical_rate_change: 0 ft/min
+  # Seconds ahead the turn, level-off and rate-change hypotheses reach. 0..3600.
+  prediction_horizon_s: 300.0
   # Tracks one ICAO address may hold at once: reports of it from two places (a spoofer,
   # or two aircraft sharing it) keep one track for each, and both are avoided. >= 1.
   max_hypotheses: 4

@@ -53,7 +53,7 @@ from sepassured.geo import Geodetic, PathFrame
 from sepassured.model.missions import Flavour, Mission
 from sepassured.model.plan import Node, PlannerSettings, Separation
 from sepassured.model.tracks import OwnshipState
-from sepassured.replan import Now, Replanner, check, safer
+from sepassured.replan import Now, Replanner, check, nominal, safer
 from sepassured.threats import Watcher
 
 RESTORE_MARGIN = 1.2
@@ -209,6 +209,10 @@ class Guardian:
             severity=4, text=f"DAA: conflict {first.intruder} in {first.start_s - now_s:.0f}s"
         )
         assert self.operator is not None
+        # a conflict with a hypothesis only (a turn, a level-off, a change of vertical
+        # rate): worth an upload only if a path clears every one; else keep flying
+        hedge = any(i.trajectories for i in n.intruders)
+        hedge = hedge and check(flown_nodes, nominal(n.intruders), self.separation).safe
         attempt = self.replanner.replan(
             n,
             flown,
@@ -217,7 +221,16 @@ class Guardian:
             self.operator,
             self.operator_index(n.current_index),
             self._avoidance,
+            hedge_only=hedge,
         )
+        if hedge and attempt.decision is None:
+            reason = (
+                "clear of the tracks flying straight on; no path clears their hypotheses"
+                f" ({attempt.why})"
+            )
+            return finish(
+                Decision(action="keep", reason=reason, stats=attempt.stats, plan=attempt.plan)
+            )
         decision = attempt.decision or replace(
             self._infeasible(n, flown_nodes, attempt.stats, attempt.why), plan=attempt.plan
         )
@@ -369,11 +382,12 @@ class Guardian:
         """Keep the mission that stays safe longest; alert; the fallback once."""
         assert self.operator is not None
         alerts = [Alert(severity=2, text="DAA: no safe avoidance path")]
-        own = check(flown_nodes, n.intruders, self.separation, True)
+        likeliest = nominal(n.intruders)  # the least bad against the likeliest motions
+        own = check(flown_nodes, likeliest, self.separation, True)
         choice: Decision | None = None
         if self._avoidance is not None:
             op = check(
-                self.replanner.nodes(n, self._operator_route(n)), n.intruders, self.separation, True
+                self.replanner.nodes(n, self._operator_route(n)), likeliest, self.separation, True
             )
             if safer(op, own):
                 choice = self._restore_decision(

@@ -192,9 +192,14 @@ class Replanner:
         operator: Mission,
         index: int,
         avoidance: Avoidance | None,
+        *,
+        hedge_only: bool = False,
     ) -> Attempt:
-        """Plan the leg (:meth:`leg`) and make the avoidance (:meth:`avoid`), or a best
-        effort safer than ``flown_nodes`` when ``fallback`` is ``none``."""
+        """Plan the leg (:meth:`leg`) and make the avoidance (:meth:`avoid`); failing that,
+        one clear of the intruders flying straight on (their hypotheses dropped), or a best
+        effort safer than ``flown_nodes`` when ``fallback`` is ``none``. ``hedge_only``: the
+        route flown is clear of them straight on, so only a path clear of every hypothesis
+        is worth an upload (no other is tried)."""
         leg = self.leg(n, flown, operator, index, avoidance)
         if leg is None:
             return Attempt(None, "no operator waypoint ahead to rejoin", stats)
@@ -231,12 +236,29 @@ class Replanner:
             why = "no flyable version of the plan is safe on this autopilot"
         else:
             why = result.reason
-        effort = best_effort(bare) if self.config.fallback == "none" else None
+        if hedge_only:
+            return Attempt(None, why, stats, result)
+        if any(i.trajectories for i in leg.request.intruders):
+            attempt = self._nominal(n, leg, operator, stats, why)
+            if attempt is not None:
+                return attempt
+        # the least bad path against the likeliest motions, the hypotheses dropped
+        likeliest = replace(bare, intruders=nominal(bare.intruders))
+        effort = best_effort(likeliest) if self.config.fallback == "none" else None
         if effort is not None:
             nodes, name, _violation = effort
             effort_stats = replace(stats, note=f"best effort {name}")
             decision = self.avoid(
-                n, leg, operator, nodes, bare, name, (), effort_stats, best=flown_nodes
+                n,
+                leg,
+                operator,
+                nodes,
+                likeliest,
+                name,
+                (),
+                effort_stats,
+                best=flown_nodes,
+                intruders=nominal(n.intruders),
             )
             if decision is not None:
                 alert = Alert(severity=2, text=f"DAA: no safe path, best effort {name}")
@@ -250,6 +272,38 @@ class Replanner:
                 return Attempt(decision, why, stats, result)
         return Attempt(None, why, stats, result)
 
+    def _nominal(
+        self, n: Now, leg: Leg, operator: Mission, stats: TickStats, why: str
+    ) -> Attempt | None:
+        """Against the intruders flying straight on, their hypotheses dropped (as the
+        buffers are, a margin when it can be had): a path clear of the likeliest motions
+        beats a best effort (None when there is none either)."""
+        request = replace(leg.request, intruders=nominal(leg.request.intruders))
+        result = plan(request, relaxed=_bare(request, self.separation), relaxed_label="bare")
+        if not result.ok:
+            return None
+        stats = replace(
+            stats,
+            chosen=result.chosen,
+            plan_ms=round((stats.plan_ms or 0.0) + result.total_ms, 2),
+            plan_status=result.status,
+            note=f"straight-on tracks only: {why}",
+        )
+        decision = self.avoid(
+            n,
+            leg,
+            operator,
+            result.nodes,
+            request,
+            f"{result.chosen}~nominal",
+            result.sides,
+            stats,
+            intruders=nominal(n.intruders),
+        )
+        if decision is None:
+            return None
+        return Attempt(replace(decision, plan=result), "", stats, result)
+
     def avoid(
         self,
         n: Now,
@@ -262,10 +316,13 @@ class Replanner:
         stats: TickStats,
         *,
         best: tuple[Node, ...] | None = None,
+        intruders: Sequence[IntruderState] | None = None,
     ) -> Decision | None:
         """The planned nodes as a spliced mission whose predicted flight, as this
-        autopilot flies it, is safe at 1x the minima; or, with ``best`` (a best effort),
-        safer than the flight ``best``. None when no version of it is."""
+        autopilot flies it, is safe at 1x the minima from ``intruders`` (default: the
+        tick's, every hypothesis); or, with ``best`` (a best effort), safer than the
+        flight ``best``. None when no version of it is."""
+        against = n.intruders if intruders is None else intruders
         nodes = simplify(
             nodes,
             request.intruders,
@@ -275,14 +332,14 @@ class Replanner:
         steps: tuple[float | None, ...] = (None,)
         if self.airframe.vertical == "capture":
             steps += DENSIFY_STEPS_M
-        baseline = None if best is None else check(best, n.intruders, self.separation, True)
+        baseline = None if best is None else check(best, against, self.separation, True)
         for step in steps:
             pieces = nodes if step is None else densify(nodes, step)
             spliced, first = self.splice(n, leg, operator, pieces)
             if spliced == operator:
                 return None
             route = route_ahead(n.here, spliced, first, n.home_alt_m, self.airframe, self.flavour)
-            report = check(self.nodes(n, route), n.intruders, self.separation, baseline is not None)
+            report = check(self.nodes(n, route), against, self.separation, baseline is not None)
             if report.safe or (baseline is not None and safer(report, baseline)):
                 waypoints = len(spliced.items) - len(operator.items)
                 note = stats.note if step is None else f"{stats.note or ''} densified to {step:g} m"
@@ -380,6 +437,11 @@ def check(
             min_ratio=math.inf, worst_intruder=None, worst_time_s=None, losses=()
         )
     return separation.check(nodes, intruders, minima, min_ratio=min_ratio)
+
+
+def nominal(intruders: Sequence[IntruderState]) -> tuple[IntruderState, ...]:
+    """``intruders`` flying straight on (:meth:`IntruderState.nominal`)."""
+    return tuple(i.nominal() for i in intruders)
 
 
 def _bare(request: PlanRequest, minima: Separation) -> PlanRequest:

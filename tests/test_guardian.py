@@ -221,7 +221,9 @@ def test_infeasible_flies_the_least_bad_path() -> None:
     assert d.action == "upload" and "best effort" in d.reason, d.reason
     assert any(a.severity <= 2 for a in d.alerts)
     here = Geodetic(own.lat_deg, own.lon_deg, own.alt_msl_m)
-    intr = table.picture(0.0).intruders(FRAME, 0.0, own, time_s=0.0)
+    # the best effort is the least bad against the likeliest motion (the intruder flying
+    # straight on), not against the hypotheses of a change of vertical rate
+    intr = [i.nominal() for i in table.picture(0.0).intruders(FRAME, 0.0, own, time_s=0.0)]
 
     def report(mission: Mission) -> separation.SeparationReport:
         return separation.check(_flown(here, mission, 1), intr, SEP)

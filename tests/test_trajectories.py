@@ -25,7 +25,7 @@ from sepassured.model.plan import (
     Trajectory,
 )
 from sepassured.planner import plan
-from sepassured.planner.prediction import PredictionMode, arc, predict
+from sepassured.traffic.hypotheses import PredictionMode, arc, predict
 from sepassured.units import FT_M, KT_MPS, NMI_M
 
 SEP = Separation(horizontal_m=4000 * FT_M, vertical_m=500 * FT_M)

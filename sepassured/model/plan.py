@@ -8,7 +8,7 @@ import bisect
 import itertools
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import field
+from dataclasses import field, replace
 from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
@@ -158,6 +158,10 @@ class IntruderState:
             trajectories=tuple(trajectories),
             **sigmas,
         )
+
+    def nominal(self) -> IntruderState:
+        """This intruder at its state alone, flying straight on: its hypotheses dropped."""
+        return replace(self, trajectories=()) if self.trajectories else self
 
     def position_at(self, t_s: float) -> Vec3:
         """Where it is at ``t_s`` (on its first trajectory, if it has several)."""

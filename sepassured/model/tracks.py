@@ -235,6 +235,21 @@ class TrafficConfig:
     """At most this many of the most threatening tracks go to the planner: the planner's
     cost grows with them (30 intruders plan in ~4 ms), and a 33rd track in one sUAS
     encounter is a flood, not traffic; the table itself holds ``max_tracks``."""
+    turn_prediction: Literal["straight", "arc", "envelope"] = "envelope"
+    """How a measurably turning track is predicted (:mod:`sepassured.traffic.hypotheses`):
+    ``straight`` at its current velocity; ``arc`` on its constant-turn-rate arc;
+    ``envelope`` straight, on the arc and on the arc tightened by two sigmas, all avoided."""
+    level_off_prediction: bool = True
+    """A climbing or descending track may level off at any moment: its level-offs near
+    the ownship's altitude are avoided too."""
+    vertical_rate_change_mps: Annotated[float, Meta(ge=0), VERTICAL_SPEED("500 ft/min")] = 0.0
+    """A track may change its vertical rate by this much at any moment: the two straight
+    hypotheses at its rate plus and minus this bound every such change and are avoided
+    (so a vertical resolution grows costlier with the time to the encounter, and the
+    horizontal one is taken while it can be flown). 0: the reported rate only."""
+    prediction_horizon_s: Annotated[float, Meta(gt=0, le=3600)] = 300.0
+    """How far ahead the turn, level-off and rate-change hypotheses reach (beyond it each
+    goes on at its last velocity)."""
     max_hypotheses: Annotated[int, Meta(ge=1, le=MAX_HYPOTHESES)] = 4
     """Tracks one ICAO address may hold at once. A report that fits none of them (a
     position jump: a spoofer, or two aircraft with one address) starts another instead

@@ -15,6 +15,7 @@ from sepassured.model import frozen
 from sepassured.model.events import AltitudeType
 from sepassured.model.plan import IntruderState
 from sepassured.model.tracks import OwnshipState, Track, TrafficConfig
+from sepassured.traffic.hypotheses import predict
 
 NOMINAL_REPORT_INTERVAL_S = 1.0
 """ADS-B position/velocity reports arrive about once a second."""
@@ -26,6 +27,11 @@ _DEFAULT_H_SCALE_M = 5 * 1852.0
 """Horizontal scale of the threat score when no range gate is set (5 NM)."""
 _DEFAULT_V_SCALE_M = 1_000 * 0.3048
 """Vertical scale of the threat score when no altitude gate is set (1,000 ft)."""
+LEVEL_OFF_BAND_M = 1_500 * 0.3048
+"""Level-offs are drawn one by one within 1,500 ft of the ownship's altitude (its own
+climb or descent plus the vertical minimum); one more beyond covers the passage."""
+TURN_SIGMA_K = 2.0
+"""The ``envelope`` turn prediction tightens the measured turn by two sigmas."""
 
 
 def position_at(track: Track, now_s: float) -> tuple[float, float, float]:
@@ -49,7 +55,8 @@ def intruder_state(
     track: Track, frame: PathFrame, config: TrafficConfig, now_s: float, *, time_s: float = 0.0
 ) -> IntruderState:
     """``track`` dead-reckoned to ``now_s`` in ``frame``, valid at planner time ``time_s``,
-    with its uncertainty (a track without velocity: the conservative model)."""
+    with its uncertainty (a track without velocity: the conservative model) and the
+    hypotheses of its motion the configuration asks for (:func:`hypotheses`)."""
     return _states((track,), frame, config, now_s, time_s)[0]
 
 
@@ -67,11 +74,47 @@ def intruders(
     :meth:`~sepassured.traffic.TrackTable.prune` returns them), each as
     :func:`intruder_state` makes it (all frame conversions in one array call)."""
     ranked = rank(tracks, ownship, now_s, config) if ownship is not None else tuple(tracks)
-    return _states(ranked[: config.max_planner_intruders], frame, config, now_s, time_s)
+    own_alt = ownship.alt_msl_m if ownship is not None else None
+    return _states(ranked[: config.max_planner_intruders], frame, config, now_s, time_s, own_alt)
+
+
+def hypotheses(
+    state: IntruderState, track: Track, cfg: TrafficConfig, own_alt_m: float | None = None
+) -> IntruderState:
+    """``state`` (dead-reckoned ``track``) with the hypotheses of its motion ``cfg`` asks
+    for: a measurably turning track's arcs (``turn_prediction``), a climbing or descending
+    track's level-offs (within ``LEVEL_OFF_BAND_M`` of ``own_alt_m`` when given) and the
+    bounds of a vertical-rate change (``vertical_rate_change_mps``, for a track whose
+    vertical rate is known). A track without velocity keeps the conservative model."""
+    if not track.velocity_known:
+        return state
+    turning = track.turning and cfg.turn_prediction != "straight"
+    # the table calls a rate under level_deadband level (0): only a climbing or
+    # descending track is doubted to change it (a level one is believed to stay level)
+    climbing = track.vertical_known and track.velocity_ned_mps[2] != 0.0
+    band = None
+    if own_alt_m is not None:
+        band = (own_alt_m - LEVEL_OFF_BAND_M, own_alt_m + LEVEL_OFF_BAND_M)
+    return predict(
+        state,
+        track.turn_rate_dps if turning else 0.0,
+        cfg.prediction_horizon_s,
+        turn_rate_sigma_dps=track.turn_rate_sigma_dps if turning else 0.0,
+        sigma_k=TURN_SIGMA_K,
+        mode="arc" if cfg.turn_prediction == "arc" else "envelope",
+        level_off=cfg.level_off_prediction and track.vertical_known,
+        altitude_band_m=band,
+        rate_change_mps=cfg.vertical_rate_change_mps if climbing else 0.0,
+    )
 
 
 def _states(
-    tracks: Sequence[Track], frame: PathFrame, cfg: TrafficConfig, now_s: float, time_s: float
+    tracks: Sequence[Track],
+    frame: PathFrame,
+    cfg: TrafficConfig,
+    now_s: float,
+    time_s: float,
+    own_alt_m: float | None = None,
 ) -> tuple[IntruderState, ...]:
     if not tracks:
         return ()
@@ -105,7 +148,7 @@ def _states(
             vel_sigma_h_mps=vel_h,
             vel_sigma_v_mps=vel_v,
         )
-        out.append(state)
+        out.append(hypotheses(state, track, cfg, own_alt_m))
     return tuple(out)
 
 

@@ -17,6 +17,13 @@ which keeps separation from every one of them (:attr:`IntruderState.trajectories
   height, at any instant), so a plan clear of them all is clear of the intruder however
   long it keeps climbing; only level altitudes near the ownship's (``altitude_band_m``)
   need one each, plus the first beyond it, which covers the passage through the band.
+* **Rate change**: an intruder may change its vertical rate by up to ``delta`` at any
+  moment, and as often as it likes. Every such motion stays, at every instant, between
+  the two straight hypotheses flown at ``vz - delta`` and ``vz + delta`` from now, at the
+  same horizontal position; so a plan that passes above the upper one, below the lower
+  one, or horizontally clear of both, is clear of all of them. Against an intruder whose
+  vertical rate is doubtful, a vertical resolution grows costlier with the time to the
+  encounter, and a horizontal one is chosen while it can still be flown.
 """
 
 from __future__ import annotations
@@ -165,6 +172,27 @@ def level_offs(
     return out
 
 
+def rate_changes(
+    position_m: Vec3, velocity_mps: Vec3, time_s: float, horizon_s: float, delta_mps: float
+) -> list[Trajectory]:
+    """The two straight hypotheses that bound every vertical-rate change of up to
+    ``delta_mps`` from ``time_s`` on (see the module docstring); empty for ``delta_mps`` 0."""
+    if delta_mps <= 0 or horizon_s <= 0:
+        return []
+    p = np.array(position_m, dtype=float)
+    out = []
+    for sign in (1.0, -1.0):
+        v = np.array(velocity_mps, dtype=float)
+        v[2] += sign * delta_mps
+        out.append(
+            Trajectory(
+                times_s=(time_s, time_s + horizon_s),
+                positions_m=(tuple(p), tuple(p + v * horizon_s)),
+            )
+        )
+    return out
+
+
 def predict(
     intruder: IntruderState,
     turn_rate_dps: float,
@@ -175,6 +203,7 @@ def predict(
     mode: PredictionMode = "envelope",
     level_off: bool = False,
     altitude_band_m: tuple[float, float] | None = None,
+    rate_change_mps: float = 0.0,
 ) -> IntruderState:
     """``intruder`` (its constant-velocity state) with turn-aware trajectories.
 
@@ -182,8 +211,10 @@ def predict(
     hypothesis, the measured arc and the arc at ``turn_rate + sigma_k * sigma`` in the
     turn's direction (a turn that tightens), all to be avoided. ``level_off`` adds the
     level-offs of a climbing or descending intruder (:func:`level_offs`, in
-    ``altitude_band_m``) to the straight hypothesis. With nothing to add (a turn rate
-    under ``MIN_TURN_DPS``, no level-off) the intruder is returned as it is.
+    ``altitude_band_m``) to the straight hypothesis, ``rate_change_mps`` the two that
+    bound a change of its vertical rate by that much (:func:`rate_changes`). With nothing
+    to add (a turn rate under ``MIN_TURN_DPS``, no level-off, no rate change) the
+    intruder is returned as it is.
     """
     p, v, t = intruder.position_m, intruder.velocity_mps, intruder.time_s
     paths: list[Trajectory] = []
@@ -196,8 +227,9 @@ def predict(
             if sigma_k * turn_rate_sigma_dps >= MIN_TURN_DPS:
                 paths.append(arc(p, v, t, tighter, horizon_s))
     levels = level_offs(p, v, t, horizon_s, altitude_band_m=altitude_band_m) if level_off else []
-    if levels:
-        paths = (paths or [arc(p, v, t, 0.0, horizon_s)]) + levels
+    changes = rate_changes(p, v, t, horizon_s, rate_change_mps)
+    if levels or changes:
+        paths = (paths or [arc(p, v, t, 0.0, horizon_s)]) + levels + changes
     if not paths:
         return intruder
     sigmas = {
