@@ -54,6 +54,9 @@ waypoint after it instead."""
 MIN_FINAL_LEG_M = 300.0
 """...unless it is the last waypoint: then plan to it from as close as 300 m (a few
 seconds of flight, room for a climb of a few hundred feet), rather than not at all."""
+THRUST_LIMITED_RATIO = 0.97
+"""Holding under 97 % of the commanded airspeed, the aircraft is taken to be at its
+thrust limit: no faster leg is planned (the airspeed measurement's own noise is ~1 %)."""
 DENSIFY_STEPS_M = (40.0, 20.0, 10.0, 5.0, 2.5)
 """Altitude change per piece when an altitude-capturing autopilot's staircase must follow
 a planned slope: tried coarse to fine until the predicted flight is safe."""
@@ -178,7 +181,13 @@ class Replanner:
             separation=self.minima(PLAN_MARGIN),
             intruders=n.traffic.intruders(frame, n.now_s, n.ownship, time_s=n.now_s),
             depart_s=n.now_s + latency,
-            settings=floor_and_ceiling(self.settings, self.config, n.home_alt_m, start, end),
+            settings=floor_and_ceiling(
+                _reachable_speeds(self.settings, n.airspeed_ratio),
+                self.config,
+                n.home_alt_m,
+                start,
+                end,
+            ),
             keep_sides=avoidance.sides if avoidance is not None else (),
         )
         return Leg(frame=frame, end_is_target=end_is_target, rejoin=rejoin, request=request)
@@ -394,6 +403,16 @@ def floor_and_ceiling(
     if ceiling is not None and ceiling <= floor:
         ceiling = None
     return replace(settings, floor_m=floor, ceiling_m=ceiling)
+
+
+def _reachable_speeds(settings: PlannerSettings, airspeed_ratio: float) -> PlannerSettings:
+    """``settings`` without the faster speed factors when the aircraft already holds less
+    than it is commanded (``airspeed_ratio`` under ``THRUST_LIMITED_RATIO``): at its
+    thrust limit, a faster leg would be predicted at the ratio times a command it cannot
+    reach (PX4's SIH plane: 13.7 m/s at full throttle, so a 1.2x leg flew 0.7x of it)."""
+    if airspeed_ratio >= THRUST_LIMITED_RATIO:
+        return settings
+    return replace(settings, speed_factors=tuple(f for f in settings.speed_factors if f <= 1.0))
 
 
 def _plan_speed_mps(

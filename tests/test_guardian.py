@@ -414,3 +414,14 @@ def test_conflicts_is_the_ticks_route_check_alone() -> None:
     d = g.tick(0.0, _ownship(0.0), table.picture(0.0), 1)
     assert {t.intruder for t in d.threats} == {"ABC001"}
     assert g.conflicts(0.0, None, table.picture(0.0), 1) == frozenset()
+
+
+@pytest.mark.fast
+def test_an_aircraft_at_its_thrust_limit_is_planned_no_faster_leg() -> None:
+    """Holding 0.9x of what it is told (PX4's SIH plane at full throttle), a 1.2x leg
+    cannot be flown: only the slower speed factors are left to the planner."""
+    from sepassured.replan import _reachable_speeds
+
+    settings = PlannerSettings(speed_factors=(0.8, 1.2))
+    assert _reachable_speeds(settings, 1.0).speed_factors == (0.8, 1.2)
+    assert _reachable_speeds(settings, 0.9).speed_factors == (0.8,)

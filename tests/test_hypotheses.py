@@ -5,22 +5,37 @@ guardian's use of them (a margin worth an upload only when a path clears them al
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 from oracle import Array, Motion, plan_min_ratio
-from test_traffic_table import LAT0, LON0, ownship, report
+from test_guardian import FRAME as GUARDIAN_FRAME
+from test_guardian import (
+    HOME,
+    SEP,
+    SPEED,
+    _flown,
+    _guardian,
+    _mission,
+    _ownship,
+    _report,
+    _uploaded,
+)
+from test_traffic_table import LAT0, LON0, at, ownship, report
 from test_trajectories import DURATION_S, SPEED_MPS, _request
 
-from sepassured.geo import PathFrame
+from sepassured import separation
+from sepassured.geo import Geodetic, PathFrame
+from sepassured.guardian import Guardian
 from sepassured.model import Vec3
 from sepassured.model.plan import IntruderState
 from sepassured.model.tracks import TrafficConfig
 from sepassured.planner import plan
 from sepassured.traffic import TrackTable
-from sepassured.traffic.hypotheses import predict, rate_changes
+from sepassured.traffic.hypotheses import RATE_FAN_GAP_M, predict, rate_changes
 from sepassured.units import FPM_MPS
 
 FRAME = PathFrame.from_origin(LAT0, LON0, 600.0, 0.0)
@@ -57,13 +72,19 @@ def _rate_changes(vz: float) -> list[Motion]:
 @pytest.mark.fast
 def test_rate_change_bounds_hold_every_change_between_them() -> None:
     p0, v0 = (0.0, 9000.0, 2100.0), (0.0, -60.0, -2.0)
-    low, high = rate_changes(p0, v0, 0.0, 300.0, DELTA_MPS)
+    fan = rate_changes(p0, v0, 0.0, 300.0, DELTA_MPS)
+    assert len(fan) == 2 * math.ceil(DELTA_MPS * 300.0 / RATE_FAN_GAP_M)
+    times = np.linspace(0.0, 300.0, 301)
+    heights = np.array([[tr.position_at(t)[2] for tr in fan] for t in times])
+    heights.sort(axis=1)
+    # neighbours (with the straight one) never farther apart than the gap
+    with_straight = np.sort(np.column_stack([heights, p0[2] + v0[2] * times]), axis=1)
+    assert np.max(np.diff(with_straight, axis=1)) <= RATE_FAN_GAP_M + 1e-6
     for vz_of_t in _rate_changes(v0[2]):
-        truth = _vertical(p0, v0, vz_of_t)(np.linspace(0.0, 300.0, 301))
-        for k, t in enumerate(np.linspace(0.0, 300.0, 301)):
-            lo, hi = sorted((low.position_at(t)[2], high.position_at(t)[2]))
-            assert lo - 1e-6 <= truth[k, 2] <= hi + 1e-6
-            assert math.isclose(truth[k, 1], low.position_at(t)[1], abs_tol=1e-6)
+        truth = _vertical(p0, v0, vz_of_t)(times)
+        assert np.all(heights[:, 0] - 1e-6 <= truth[:, 2])
+        assert np.all(truth[:, 2] <= heights[:, -1] + 1e-6)
+        assert np.allclose(truth[:, 1], [fan[0].position_at(t)[1] for t in times])
     assert rate_changes(p0, v0, 0.0, 300.0, 0.0) == []
 
 
@@ -82,7 +103,7 @@ def test_a_plan_clear_of_the_rate_change_bounds_is_clear_of_every_change() -> No
     worst = min(plan_min_ratio(naive, _request([cv]), step_s=0.5, truth=[m])[0] for m in motions)
     assert worst < 1.0
     hedged = predict(cv, 0.0, DURATION_S, rate_change_mps=DELTA_MPS)
-    assert len(hedged.trajectories) == 3  # straight on, and the two bounds
+    assert len(hedged.trajectories) > 3  # straight on, and the fan of rates
     req = _request([hedged])
     result = plan(req)
     assert result.ok, result.reason
@@ -98,14 +119,14 @@ def _picture_of(table: TrackTable, now_s: float) -> tuple[IntruderState, ...]:
 
 @pytest.mark.fast
 def test_the_picture_gives_a_climbing_track_its_hypotheses_and_a_level_one_none() -> None:
-    table = TrackTable()
+    table = TrackTable(TrafficConfig(vertical_rate_change_mps=DELTA_MPS))
     for k in range(5):
         table.update(report(icao_address=0xA00001, vertical_speed_mps=5.0, tslc_s=0.0), 100.0 + k)
         table.update(report(icao_address=0xA00002, vertical_speed_mps=0.0), 100.0 + k)
     by_id = {i.id: i for i in _picture_of(table, 104.0)}
     level, climbing = by_id["A00002"], by_id["A00001"]
     assert level.trajectories == ()  # the paper's constant-velocity intruder, unchanged
-    assert len(climbing.trajectories) > 3  # straight, level-offs, the two rate bounds
+    assert len(climbing.trajectories) > 3  # straight, level-offs, the fan of rates
     vz = climbing.velocity_mps[2]
     rates = sorted(tr.velocity_at(104.0)[2] for tr in climbing.trajectories)
     assert rates[0] == pytest.approx(vz - DELTA_MPS) and rates[-1] == pytest.approx(vz + DELTA_MPS)
@@ -114,7 +135,12 @@ def test_the_picture_gives_a_climbing_track_its_hypotheses_and_a_level_one_none(
     assert climbing.nominal().trajectories == () and climbing.nominal().position_m == (
         climbing.position_m
     )
-    off = TrafficConfig(level_off_prediction=False, vertical_rate_change_mps=0.0)
+    by_default = TrackTable()  # level-offs, no fan of rates
+    for k in range(5):
+        by_default.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
+    (levels,) = _picture_of(by_default, 104.0)
+    assert {tr.velocity_at(104.0)[2] for tr in levels.trajectories} == {levels.velocity_mps[2]}
+    off = TrafficConfig(level_off_prediction=False)
     table_off = TrackTable(off)
     for k in range(5):
         table_off.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
@@ -133,7 +159,7 @@ def test_the_picture_predicts_a_measurably_turning_track_on_its_arc(mode: str) -
         heading = 90.0 + rate_dps * k
         a = math.radians(heading - 90.0)
         east, north = 2000.0 + radius * math.sin(a), 3000.0 - radius * (1 - math.cos(a))
-        lat, lon = _at(east, north)
+        lat, lon = at(east, north)
         table.update(
             report(lat_deg=lat, lon_deg=lon, heading_deg=heading % 360, ground_speed_mps=speed),
             100.0 + k,
@@ -142,17 +168,56 @@ def test_the_picture_predicts_a_measurably_turning_track_on_its_arc(mode: str) -
     count = {"straight": 0, "arc": 1, "envelope": 3}[mode]
     assert len(intr.trajectories) == count
     if count:
-        # a minute on, the arc is where the turn goes (within the chords' pad and the
-        # reports' noise-free fit)
+        # a minute on, the measured arc is where the turn goes (noise-free reports)
         t = 129.0 + 60.0
         truth_a = math.radians(90.0 + rate_dps * 89 - 90.0)
         truth = (2000.0 + radius * math.sin(truth_a), 3000.0 - radius * (1 - math.cos(truth_a)))
         x, y, _ = intr.trajectories[-1 if mode == "arc" else 1].position_at(t)
-        e, n = FRAME.to_enu(x, y) if hasattr(FRAME, "to_enu") else (x, y)
-        assert math.dist((e, n), truth) < 150.0
+        assert math.dist(FRAME.to_enu(x, y), truth) < 150.0
 
 
-def _at(e: float, n: float) -> tuple[float, float]:
-    from test_traffic_table import at
+# ----------------------------------------------------------------------------- the guardian
 
-    return at(e, n)
+
+def _descending(t_meet_s: float, above_m: float, vz_mps: float) -> tuple[Guardian, TrackTable]:
+    """Head-on, ``above_m`` over the ownship and descending: straight on it is far below
+    when they meet; levelling off on the way it would not be."""
+    g = _guardian()
+    table = TrackTable()
+    closing = SPEED + 60.0
+    rep = _report(0xABC00D, closing * t_meet_s, -60.0, 2500.0 + above_m)
+    table.update(dataclasses.replace(rep, vertical_speed_mps=vz_mps), 0.0)
+    return g, table
+
+
+@pytest.mark.fast
+def test_a_conflict_with_a_level_off_alone_is_avoided_when_a_path_clears_them_all() -> None:
+    g, table = _descending(300.0, 400.0, -5.0)
+    picture = table.picture(0.0)
+    own = _ownship(0.0)
+    intr = picture.intruders(GUARDIAN_FRAME, 0.0, own, time_s=0.0)
+    assert len(intr[0].trajectories) > 5
+    straight = _flown(HOME, _mission(), 1)
+    assert separation.check(straight, [i.nominal() for i in intr], SEP).safe
+    assert not separation.check(straight, intr, SEP).safe  # a level-off meets it
+    d = g.tick(0.0, own, picture, 1)
+    assert d.action == "upload" and "~nominal" not in d.reason, d.reason
+    here = Geodetic(own.lat_deg, own.lon_deg, own.alt_msl_m)
+    assert separation.check(_flown(here, _uploaded(d), 1), intr, SEP).safe
+
+
+@pytest.mark.fast
+def test_a_conflict_with_hypotheses_no_path_clears_keeps_the_mission_without_alarm() -> None:
+    """A minute out, 150 m above and descending 10 m/s through our altitude: no path
+    clears its level-offs in time, while straight on it passes clear below; so the mission
+    stays, with no alert, no fallback and no best effort."""
+    g, table = _descending(60.0, 150.0, -10.0)
+    own = _ownship(0.0)
+    picture = table.picture(0.0)
+    intr = picture.intruders(GUARDIAN_FRAME, 0.0, own, time_s=0.0)
+    straight = _flown(HOME, _mission(), 1)
+    assert separation.check(straight, [i.nominal() for i in intr], SEP).safe
+    assert not separation.check(straight, intr, SEP).safe
+    d = g.tick(0.0, own, picture, 1)
+    assert d.action == "keep" and "straight on" in d.reason, d.reason
+    assert d.mission is None and not any(a.severity <= 2 for a in d.alerts)

@@ -19,11 +19,14 @@ which keeps separation from every one of them (:attr:`IntruderState.trajectories
   need one each, plus the first beyond it, which covers the passage through the band.
 * **Rate change**: an intruder may change its vertical rate by up to ``delta`` at any
   moment, and as often as it likes. Every such motion stays, at every instant, between
-  the two straight hypotheses flown at ``vz - delta`` and ``vz + delta`` from now, at the
-  same horizontal position; so a plan that passes above the upper one, below the lower
-  one, or horizontally clear of both, is clear of all of them. Against an intruder whose
-  vertical rate is doubtful, a vertical resolution grows costlier with the time to the
-  encounter, and a horizontal one is chosen while it can still be flown.
+  the straight hypotheses flown at ``vz - delta`` and ``vz + delta`` from now, at the same
+  horizontal position. Two bounds alone would let a plan pass *between* them; a fan of
+  rates in between, neighbours never more than ``gap`` apart within the horizon, closes
+  that: for a vertical minimum ``V >= gap / 2`` the volumes of neighbours overlap, so a
+  plan clear of every one is above them all, below them all, or horizontally clear at
+  that instant, and so clear of every motion between. Against an intruder whose vertical
+  rate is doubtful a vertical resolution grows costlier with the time to the encounter,
+  and a horizontal one is chosen while it can still be flown.
 """
 
 from __future__ import annotations
@@ -53,6 +56,10 @@ every ``60 / |vz|`` seconds (12 s at 1,000 ft/min) cover the ones between."""
 LEVEL_OFF_MIN_MPS = 1.0
 """Vertical speeds under 1 m/s (200 ft/min) are noise or a cruise climb: no level-off
 hypothesis for them (the track table calls under 100 ft/min level)."""
+RATE_FAN_GAP_M = 2 * 250 * 0.3048
+"""Neighbouring rate-change hypotheses are at most 500 ft apart within the horizon: sound
+(no plan passes between two of them) for every vertical minimum from 250 ft, the sUAS
+well-clear, up; the default 450-500 ft minima have twice that."""
 PAD_SLACK = 1.001
 """The computed chord error is padded by 0.1 % so round-off never leaves it uncovered."""
 
@@ -173,17 +180,26 @@ def level_offs(
 
 
 def rate_changes(
-    position_m: Vec3, velocity_mps: Vec3, time_s: float, horizon_s: float, delta_mps: float
+    position_m: Vec3,
+    velocity_mps: Vec3,
+    time_s: float,
+    horizon_s: float,
+    delta_mps: float,
+    *,
+    gap_m: float = RATE_FAN_GAP_M,
 ) -> list[Trajectory]:
-    """The two straight hypotheses that bound every vertical-rate change of up to
-    ``delta_mps`` from ``time_s`` on (see the module docstring); empty for ``delta_mps`` 0."""
+    """Straight hypotheses at the rates ``vz + k delta / m`` (``k = +-1 .. +-m``) that, with
+    the straight one, bound every change of the vertical rate by up to ``delta_mps`` from
+    ``time_s`` on; ``m`` keeps neighbours at most ``gap_m`` apart within ``horizon_s``
+    (see the module docstring). Empty for ``delta_mps`` 0."""
     if delta_mps <= 0 or horizon_s <= 0:
         return []
     p = np.array(position_m, dtype=float)
+    m = max(1, math.ceil(delta_mps * horizon_s / gap_m))
     out = []
-    for sign in (1.0, -1.0):
+    for k in (*range(-m, 0), *range(1, m + 1)):
         v = np.array(velocity_mps, dtype=float)
-        v[2] += sign * delta_mps
+        v[2] += k * delta_mps / m
         out.append(
             Trajectory(
                 times_s=(time_s, time_s + horizon_s),
