@@ -251,8 +251,10 @@ traffic:
   # is avoided when a path can clear them all).
   turn_prediction: envelope
   # A climbing or descending track may level off at any moment: avoid its level-offs
-  # near our altitude too (true/false).
-  level_off_prediction: true
+  # near our altitude too (true/false). Off: against a track descending towards us they
+  # leave only a horizontal escape, which a slow or thrust-limited aircraft may not fly
+  # as planned (sitl/RESULTS.md).
+  level_off_prediction: false
   # A climbing or descending track may change its rate by this much at any moment: the
   # rates plus and minus this bound every such change and are avoided too (0: the
   # reported rate only). A vertical speed >= 0.

@@ -119,7 +119,7 @@ def _picture_of(table: TrackTable, now_s: float) -> tuple[IntruderState, ...]:
 
 @pytest.mark.fast
 def test_the_picture_gives_a_climbing_track_its_hypotheses_and_a_level_one_none() -> None:
-    table = TrackTable(TrafficConfig(vertical_rate_change_mps=DELTA_MPS))
+    table = TrackTable(TrafficConfig(level_off_prediction=True, vertical_rate_change_mps=DELTA_MPS))
     for k in range(5):
         table.update(report(icao_address=0xA00001, vertical_speed_mps=5.0, tslc_s=0.0), 100.0 + k)
         table.update(report(icao_address=0xA00002, vertical_speed_mps=0.0), 100.0 + k)
@@ -135,13 +135,12 @@ def test_the_picture_gives_a_climbing_track_its_hypotheses_and_a_level_one_none(
     assert climbing.nominal().trajectories == () and climbing.nominal().position_m == (
         climbing.position_m
     )
-    by_default = TrackTable()  # level-offs, no fan of rates
+    levels_only = TrackTable(TrafficConfig(level_off_prediction=True))  # no fan of rates
     for k in range(5):
-        by_default.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
-    (levels,) = _picture_of(by_default, 104.0)
+        levels_only.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
+    (levels,) = _picture_of(levels_only, 104.0)
     assert {tr.velocity_at(104.0)[2] for tr in levels.trajectories} == {levels.velocity_mps[2]}
-    off = TrafficConfig(level_off_prediction=False)
-    table_off = TrackTable(off)
+    table_off = TrackTable()  # by default: the reported rate only
     for k in range(5):
         table_off.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
     assert _picture_of(table_off, 104.0)[0].trajectories == ()
@@ -183,7 +182,7 @@ def _descending(t_meet_s: float, above_m: float, vz_mps: float) -> tuple[Guardia
     """Head-on, ``above_m`` over the ownship and descending: straight on it is far below
     when they meet; levelling off on the way it would not be."""
     g = _guardian()
-    table = TrackTable()
+    table = TrackTable(TrafficConfig(level_off_prediction=True))
     closing = SPEED + 60.0
     rep = _report(0xABC00D, closing * t_meet_s, -60.0, 2500.0 + above_m)
     table.update(dataclasses.replace(rep, vertical_speed_mps=vz_mps), 0.0)

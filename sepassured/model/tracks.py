@@ -239,9 +239,11 @@ class TrafficConfig:
     """How a measurably turning track is predicted (:mod:`sepassured.traffic.hypotheses`):
     ``straight`` at its current velocity; ``arc`` on its constant-turn-rate arc;
     ``envelope`` straight, on the arc and on the arc tightened by two sigmas, all avoided."""
-    level_off_prediction: bool = True
+    level_off_prediction: bool = False
     """A climbing or descending track may level off at any moment: its level-offs near
-    the ownship's altitude are avoided too."""
+    the ownship's altitude are avoided too. Off by default: against a track descending
+    towards the ownship they leave only a horizontal escape, which PX4's thrust-limited
+    SIH plane did not fly as predicted (``sitl/RESULTS.md``)."""
     vertical_rate_change_mps: Annotated[float, Meta(ge=0), VERTICAL_SPEED("500 ft/min")] = 0.0
     """A track may change its vertical rate by this much at any moment: the two straight
     hypotheses at its rate plus and minus this bound every such change and are avoided
