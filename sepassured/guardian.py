@@ -211,7 +211,7 @@ class Guardian:
         assert self.operator is not None
         # a conflict with a hypothesis only (a turn, a level-off, a change of vertical
         # rate): worth an upload only if a path clears every one; else keep flying
-        hedge = any(i.trajectories for i in n.intruders)
+        hedge = any(i.hedged for i in n.intruders)
         hedge = hedge and check(flown_nodes, nominal(n.intruders), self.separation).safe
         attempt = self.replanner.replan(
             n,

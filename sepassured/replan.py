@@ -247,7 +247,7 @@ class Replanner:
             why = result.reason
         if hedge_only:
             return Attempt(None, why, stats, result)
-        if any(i.trajectories for i in leg.request.intruders):
+        if any(i.hedged for i in leg.request.intruders):
             attempt = self._nominal(n, leg, operator, stats, why)
             if attempt is not None:
                 return attempt

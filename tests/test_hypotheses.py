@@ -132,9 +132,8 @@ def test_the_picture_gives_a_climbing_track_its_hypotheses_and_a_level_one_none(
     assert rates[0] == pytest.approx(vz - DELTA_MPS) and rates[-1] == pytest.approx(vz + DELTA_MPS)
     later = [tr.velocity_at(104.0 + 250.0)[2] for tr in climbing.trajectories]
     assert sum(1 for r in later if r == 0.0) >= 2  # level-offs, near our altitude
-    assert climbing.nominal().trajectories == () and climbing.nominal().position_m == (
-        climbing.position_m
-    )
+    (first,) = climbing.nominal().trajectories  # straight on, the likeliest
+    assert first.velocity_at(200.0) == pytest.approx(climbing.velocity_mps)
     levels_only = TrackTable(TrafficConfig(level_off_prediction=True))  # no fan of rates
     for k in range(5):
         levels_only.update(report(icao_address=0xA00001, vertical_speed_mps=5.0), 100.0 + k)
@@ -220,3 +219,15 @@ def test_a_conflict_with_hypotheses_no_path_clears_keeps_the_mission_without_ala
     d = g.tick(0.0, own, picture, 1)
     assert d.action == "keep" and "straight on" in d.reason, d.reason
     assert d.mission is None and not any(a.severity <= 2 for a in d.alerts)
+
+
+@pytest.mark.fast
+def test_one_trajectory_is_a_prediction_not_hypotheses() -> None:
+    """A true future (the clairvoyant's) or a measured arc alone is the intruder's motion:
+    nothing to drop, so the guardian never falls back to straight on for it."""
+    arc_only = predict(
+        IntruderState(id="A", position_m=(0, 0, 0), velocity_mps=(50, 0, 0)), 3.0, 300.0,
+        mode="arc",
+    )  # fmt: skip
+    assert len(arc_only.trajectories) == 1 and not arc_only.hedged
+    assert arc_only.nominal() is arc_only

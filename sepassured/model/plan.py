@@ -159,9 +159,16 @@ class IntruderState:
             **sigmas,
         )
 
+    @property
+    def hedged(self) -> bool:
+        """Whether it has hypotheses of its motion (more than one trajectory; one alone,
+        e.g. a true future, is its prediction)."""
+        return len(self.trajectories) > 1
+
     def nominal(self) -> IntruderState:
-        """This intruder at its state alone, flying straight on: its hypotheses dropped."""
-        return replace(self, trajectories=()) if self.trajectories else self
+        """This intruder on its first trajectory alone, the likeliest (the prediction puts
+        it first: straight on, or the measured turn): the other hypotheses dropped."""
+        return replace(self, trajectories=self.trajectories[:1]) if self.hedged else self
 
     def position_at(self, t_s: float) -> Vec3:
         """Where it is at ``t_s`` (on its first trajectory, if it has several)."""

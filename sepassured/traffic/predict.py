@@ -83,9 +83,10 @@ def hypotheses(
 ) -> IntruderState:
     """``state`` (dead-reckoned ``track``) with the hypotheses of its motion ``cfg`` asks
     for: a measurably turning track's arcs (``turn_prediction``), a climbing or descending
-    track's level-offs (within ``LEVEL_OFF_BAND_M`` of ``own_alt_m`` when given) and the
-    bounds of a vertical-rate change (``vertical_rate_change_mps``, for a track whose
-    vertical rate is known). A track without velocity keeps the conservative model."""
+    track's level-offs (``level_off_prediction``, within ``LEVEL_OFF_BAND_M`` of
+    ``own_alt_m`` when given) and its fan of vertical-rate changes
+    (``vertical_rate_change_mps``); the likeliest first (straight on, or in ``arc`` mode the
+    measured turn). A track without velocity keeps the conservative model."""
     if not track.velocity_known:
         return state
     turning = track.turning and cfg.turn_prediction != "straight"
