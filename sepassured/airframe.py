@@ -31,6 +31,12 @@ from sepassured.schema import LENGTH, SPEED, VERTICAL_SPEED, FieldError, Meta, c
 
 VerticalGuidance = Literal["slope", "capture"]
 
+THRUST_LIMITED_RATIO = 0.97
+"""Holding under 97 % of the commanded airspeed, the aircraft is taken to be at its
+thrust limit (PX4's SIH plane: 13.7 m/s against its 15 trim): no faster leg is planned,
+and a faster command is expected to be held at that ceiling (the airspeed measurement's
+own noise is about 1 %)."""
+
 
 @frozen
 class AirframeConfig:

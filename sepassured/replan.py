@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from sepassured import separation
-from sepassured.airframe import Airframe, ground_speed_mps
+from sepassured.airframe import THRUST_LIMITED_RATIO, Airframe, ground_speed_mps
 from sepassured.config import GuardianConfig
 from sepassured.decision import Alert, Avoidance, Decision, TickStats, Traffic
 from sepassured.flightpath import (
@@ -54,9 +54,6 @@ waypoint after it instead."""
 MIN_FINAL_LEG_M = 300.0
 """...unless it is the last waypoint: then plan to it from as close as 300 m (a few
 seconds of flight, room for a climb of a few hundred feet), rather than not at all."""
-THRUST_LIMITED_RATIO = 0.97
-"""Holding under 97 % of the commanded airspeed, the aircraft is taken to be at its
-thrust limit: no faster leg is planned (the airspeed measurement's own noise is ~1 %)."""
 DENSIFY_STEPS_M = (40.0, 20.0, 10.0, 5.0, 2.5)
 """Altitude change per piece when an altitude-capturing autopilot's staircase must follow
 a planned slope: tried coarse to fine until the predicted flight is safe."""

@@ -13,6 +13,7 @@ import logging
 import math
 from typing import Literal
 
+from sepassured.airframe import THRUST_LIMITED_RATIO
 from sepassured.mavlink.modes import flavour_of, in_mission_mode, mode_name
 from sepassured.model.events import (
     GlobalPosition,
@@ -68,6 +69,7 @@ class Vehicle:
         self._commanded: tuple[float, float] | None = None  # (airspeed commanded, since)
         self._airspeed_since_s = 0.0  # the airspeed measured without a gap since then
         self._first_airspeed_s: float | None = None  # the first airspeed ever measured
+        self._ceiling_mps: float | None = None  # the airspeed held at its thrust limit
         self._wind_source = "none"  # the wind estimate it was measured against
         self._at_start = True  # no mission-mode change seen yet: the command in force stood
 
@@ -142,7 +144,9 @@ class Vehicle:
         """The airspeed the autopilot holds over ``commanded_mps``, the one its mission
         commands (a SITL plane that cannot reach its trim), once the command has stood
         ``SPEED_SETTLE_S`` in the mission mode (the first, found in force at the start in
-        the mission mode, once the airspeed has been measured ``START_SETTLE_S``); else 1."""
+        the mission mode, once the airspeed has been measured ``START_SETTLE_S``); before
+        that 1, or for an aircraft seen at its thrust limit its ceiling over a faster
+        command (:meth:`_unsettled`)."""
         if commanded_mps is None or not self.mission_mode:
             if self.heartbeat is not None and not self.mission_mode:
                 self._at_start = False  # its next entry into the mission mode is a change
@@ -153,14 +157,29 @@ class Vehicle:
             self._commanded = (commanded_mps, since)
             self._at_start = False
         measured = self.airspeed_mps(now_s)
-        if measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S:
-            return 1.0
+        unsettled = measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S
         # settled once the airspeed has been measured that long at all: a mean started
         # again on a new wind source (PX4's first WIND_COV, a second in) is already
         # closer than 1 (PX4's SIH plane holds 0.91 of its trim)
-        if self._first_airspeed_s is None or now_s - self._first_airspeed_s < START_SETTLE_S:
-            return 1.0
-        return measured / commanded_mps
+        if unsettled or self._first_airspeed_s is None:
+            return self._unsettled(commanded_mps)
+        if now_s - self._first_airspeed_s < START_SETTLE_S:
+            return self._unsettled(commanded_mps)
+        assert measured is not None
+        ratio = measured / commanded_mps
+        if ratio < THRUST_LIMITED_RATIO:
+            self._ceiling_mps = measured
+        elif self._ceiling_mps is not None and measured > self._ceiling_mps:
+            self._ceiling_mps = None  # it holds more than that now: no ceiling known
+        return ratio
+
+    def _unsettled(self, commanded_mps: float) -> float:
+        """Before a command has stood: 1, unless the aircraft was seen at its thrust
+        limit; then a faster command is held at that ceiling (PX4 SIH told 16-19.5 m/s in
+        an avoidance holds 13.7, and node times at 1 were hundreds of metres ahead)."""
+        if self._ceiling_mps is not None and commanded_mps > self._ceiling_mps:
+            return self._ceiling_mps / commanded_mps
+        return 1.0
 
     def _heartbeat(self, hb: Heartbeat, now_s: float) -> Change | None:
         self.ownship.update(hb, now_s)

@@ -80,11 +80,19 @@ def test_a_new_command_or_a_new_entry_into_the_mission_waits_for_the_aircraft() 
     settled = [r for t, r in ratios if t >= 5.0 + SPEED_SETTLE_S + 0.25]
     assert unsettled and all(r == 1.0 for r in unsettled)
     assert settled and all(r == pytest.approx(HELD_MPS / TRIM_MPS) for r in settled)
-    # ... and so is a new command after it: 1 until it has stood SPEED_SETTLE_S.
+    # ... and so is a new command after it, until it has stood SPEED_SETTLE_S: a slower
+    # one is taken as told, a faster one is held at the thrust limit seen (13.7 m/s)
     t = 40.0
     vehicle.update(_heartbeat(FlightMode.AUTO), t)
-    assert vehicle.airspeed_ratio(18.0, t) == 1.0
-    assert vehicle.airspeed_ratio(18.0, t + SPEED_SETTLE_S - 1.0) == 1.0
+    assert vehicle.airspeed_ratio(12.0, t) == 1.0
+    assert vehicle.airspeed_ratio(18.0, t + 1.0) == pytest.approx(HELD_MPS / 18.0)
+    assert vehicle.airspeed_ratio(18.0, t + SPEED_SETTLE_S - 1.0) == pytest.approx(HELD_MPS / 18.0)
+    # an aircraft that was never short of its command: 1 until the new one has stood
+    free = Vehicle(OwnshipConfig(), system_id=1)
+    _fly(free, FlightMode.LOITER, 0.0, 5.0, TRIM_MPS)
+    _fly(free, FlightMode.AUTO, 5.0, 40.0, TRIM_MPS)
+    free.update(_heartbeat(FlightMode.AUTO), t)
+    assert free.airspeed_ratio(18.0, t + 1.0) == 1.0
 
 
 def test_started_in_the_mission_mode_but_then_left_it_the_start_rule_is_spent() -> None:
