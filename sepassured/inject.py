@@ -20,7 +20,7 @@ import contextlib
 import dataclasses
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from sepassured.errors import InputError, LinkError, MissionError, ScenarioError
@@ -40,6 +40,7 @@ from sepassured.model.missions import Flavour, Mission, neutral_index
 from sepassured.model.plan import IntruderState
 from sepassured.scenario import Scenario
 from sepassured.sim.adsb import AdsbErrorModel, AdsbGenerator, default_identities
+from sepassured.sim.truth import TrueTrack, scripted_track
 
 log = logging.getLogger("sepassured.inject")
 
@@ -291,6 +292,30 @@ def scenario_intruders(scenario: Scenario, placement: Placement) -> tuple[Intrud
     return tuple(out)
 
 
+MANOEUVRE_STEP_S = 0.1
+"""Integration step of a scripted manoeuvre (0.05 m of a standard-rate turn at 250 kt)."""
+
+
+def scenario_truths(scenario: Scenario, intruders: Sequence[IntruderState]) -> dict[str, TrueTrack]:
+    """The true tracks of the ``intruders`` (``scenario_intruders``) that the scenario
+    scripts manoeuvres for (the others fly straight on); after the last manoeuvre each
+    flies straight on."""
+    out = {}
+    for i in intruders:
+        mine = [m for m in scenario.manoeuvres if m.intruder == i.id]
+        if mine:
+            until = max(m.start_s + m.duration_s for m in mine) + 1.0
+            out[i.id] = scripted_track(i, mine, until, MANOEUVRE_STEP_S)
+    return out
+
+
+def true_states(
+    intruders: Sequence[IntruderState], truths: Mapping[str, TrueTrack], t_s: float
+) -> list[IntruderState]:
+    """Each intruder's true state at scenario time ``t_s``."""
+    return [truths[i.id].state(t_s) if i.id in truths else i for i in intruders]
+
+
 # --------------------------------------------------------------------------- injector
 
 
@@ -451,6 +476,7 @@ class Injector:
         assert self.placement is not None
         loop = asyncio.get_running_loop()
         intruders = scenario_intruders(self.scenario, self.placement)
+        truths = scenario_truths(self.scenario, intruders)
         gen = AdsbGenerator(
             self.placement.frame,
             self.model,
@@ -486,7 +512,7 @@ class Injector:
                         await self._stop.wait()
             if self._stop.is_set():
                 break
-            sample_reports = gen.reports(intruders, t_k)
+            sample_reports = gen.reports(true_states(intruders, truths, t_k), t_k)
             self._send(sample_reports, t_k, gen)
             self.stats.ticks += 1
             self.stats.dropped = gen.counters["dropped"]

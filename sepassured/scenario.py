@@ -8,7 +8,12 @@ optional ``floor``, ``ceiling`` and ``corridor`` (lengths) and ``extended`` (boo
 optional ``adsb`` (``rate``, ``nacp``, ``nacv``), optional ``origin`` (``lat_deg``,
 ``lon_deg``, ``alt_msl_m``, ``course_deg``), and ``intruders``: a list of
 ``{id, position: [x, y, z], velocity: [vx, vy, vz]}`` at t = 0, ``vx, vy`` in the speed
-unit and ``vz`` in the vertical-speed unit. Unknown and repeated keys are errors, and
+unit and ``vz`` in the vertical-speed unit, each with optional ``manoeuvres``: a list of
+``{start, duration, turn_rate, vertical_speed}`` (seconds; degrees per second, clockwise
+seen from above; the vertical speed flown during it, in the vertical-speed unit, default
+0: level), after which it flies straight on, and level after a climb or descent
+(:class:`~sepassured.model.plan.Manoeuvre`; ``sim``, ``sitl-eval`` and ``inject`` fly
+them). Unknown and repeated keys are errors, and
 every error names the file, the key and the problem. The ranges are the model's own
 (:mod:`sepassured.schema`): a scenario may say what code may build, no more.
 
@@ -36,7 +41,14 @@ from sepassured.documents import (
 )
 from sepassured.errors import ScenarioError
 from sepassured.model import Vec3, frozen
-from sepassured.model.plan import IntruderState, Node, PlannerSettings, PlanRequest, Separation
+from sepassured.model.plan import (
+    IntruderState,
+    Manoeuvre,
+    Node,
+    PlannerSettings,
+    PlanRequest,
+    Separation,
+)
 from sepassured.schema import LENGTH, SPEED, FieldError, Meta, check
 from sepassured.units import LENGTH_UNITS_M, SPEED_UNITS_MPS, VERTICAL_SPEED_UNITS_MPS
 
@@ -131,6 +143,8 @@ class Scenario:
     adsb: AdsbQuality | None
     origin: Origin | None
     intruders: tuple[IntruderState, ...]
+    manoeuvres: tuple[Manoeuvre, ...] = ()
+    """Scripted turns and climbs of the intruders (``intruders[i].manoeuvres``)."""
 
     # -- the path frame: start at the origin, end on +y -----------------------------
     @property
@@ -273,6 +287,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
     if "origin" in top:
         keys = {k: k for k in ("lat_deg", "lon_deg", "alt_msl_m", "course_deg")}
         origin = read(Origin, top["origin"], "origin", keys, required=list(keys))
+    intruders, manoeuvres = _intruders(top["intruders"], source, read)
     return Scenario(
         name=name,
         source=source,
@@ -285,26 +300,56 @@ def parse_scenario(text: str, source: str) -> Scenario:
         replan_period_s=replan.replan_period,
         adsb=adsb,
         origin=origin,
-        intruders=_intruders(top["intruders"], source, read),
+        intruders=intruders,
+        manoeuvres=manoeuvres,
     )
 
 
-def _intruders(raw: object, source: str, read: Any) -> tuple[IntruderState, ...]:
+_MANOEUVRE_KEYS = {
+    "start": "start_s",
+    "duration": "duration_s",
+    "turn_rate": "turn_rate_dps",
+    "vertical_speed": "vertical_speed_mps",
+}
+"""Keys of one of an intruder's ``manoeuvres`` (seconds, degrees per second clockwise)."""
+
+
+def _intruders(
+    raw: object, source: str, read: Any
+) -> tuple[tuple[IntruderState, ...], tuple[Manoeuvre, ...]]:
     if raw is None:
-        return ()
+        return (), ()
     if not isinstance(raw, list):
         raise ScenarioError(source, "intruders", f"expected a list, got {type(raw).__name__}")
     keys = {"id": "id", "position": "position_m", "velocity": "velocity_mps"}
     out: list[IntruderState] = []
+    manoeuvres: list[Manoeuvre] = []
     seen: set[str] = set()
     for k, item in enumerate(raw):
         key = f"intruders[{k}]"
         ident = item.get("id") if isinstance(item, dict) else None
         if isinstance(ident, int | float) and not isinstance(ident, bool):
             item = {**item, "id": str(ident)}  # ids may be written as numbers
+        scripted = item.get("manoeuvres", []) if isinstance(item, dict) else []
+        if isinstance(item, dict):
+            item = {name: value for name, value in item.items() if name != "manoeuvres"}
         intruder: IntruderState = read(IntruderState, item, key, keys, required=list(keys))
         if intruder.id in seen:
             raise ScenarioError(source, f"{key}.id", f"duplicate id {intruder.id!r}")
         seen.add(intruder.id)
         out.append(intruder)
-    return tuple(out)
+        if not isinstance(scripted, list):
+            raise ScenarioError(
+                source, f"{key}.manoeuvres", f"expected a list, got {type(scripted).__name__}"
+            )
+        for j, m in enumerate(scripted):
+            mkey = f"{key}.manoeuvres[{j}]"
+            fields = mapping(m, source, mkey, ScenarioError)
+            if "intruder" in fields:
+                raise ScenarioError(
+                    source, f"{mkey}.intruder", "unknown key (it is the intruder it is under)"
+                )
+            one = {"intruder": intruder.id, **fields}
+            keys_m = {"intruder": "intruder", **_MANOEUVRE_KEYS}
+            manoeuvres.append(read(Manoeuvre, one, mkey, keys_m, required=("start", "duration")))
+    return tuple(out), tuple(manoeuvres)

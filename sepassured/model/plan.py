@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sepassured.model import Vec3, frozen
-from sepassured.schema import LENGTH, SPEED, VELOCITY, FieldError, Meta, check
+from sepassured.schema import LENGTH, SPEED, VELOCITY, VERTICAL_SPEED, FieldError, Meta, check
 
 MAX_PLANNER_NODES = 1000
 """A sanity cap: beyond ~1000 nodes one QP takes seconds even on a desktop (a typo, not a wish)."""
@@ -177,6 +177,23 @@ class IntruderState:
         dt = t_s - self.time_s
         p, v = self.position_m, self.velocity_mps
         return (p[0] + v[0] * dt, p[1] + v[1] * dt, p[2] + v[2] * dt)
+
+
+@frozen
+class Manoeuvre:
+    """From ``start_s`` for ``duration_s``: turn at ``turn_rate_dps`` (clockwise, seen from
+    above) and climb at ``vertical_speed_mps`` (0: level); afterwards the intruder flies
+    straight, and level after a climb or descent (a scripted intruder of a scenario or of
+    the random Monte Carlo set: :func:`sepassured.sim.truth.scripted_track`)."""
+
+    intruder: str
+    start_s: Annotated[float, Meta(ge=0)]
+    duration_s: Annotated[float, Meta(gt=0)]
+    turn_rate_dps: Annotated[float, Meta(ge=-30, le=30)] = 0.0
+    vertical_speed_mps: Annotated[float, VERTICAL_SPEED] = 0.0
+
+    def __post_init__(self) -> None:
+        check(self, f"manoeuvre of {self.intruder}")
 
 
 class Pieces(NamedTuple):

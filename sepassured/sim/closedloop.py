@@ -281,7 +281,8 @@ def run(scenario: Scenario, options: SimOptions | None = None) -> SimResult:
     if opt.until_s is not None:
         t_end = min(t_end, opt.until_s)
     truths = [
-        opt.tracks.get(i.id) or scripted_track(i, opt.manoeuvres, t_end, step)
+        opt.tracks.get(i.id)
+        or scripted_track(i, (*scenario.manoeuvres, *opt.manoeuvres), t_end, step)
         for i in request.intruders
     ]
     # the track table believes the reports are as good as the error model makes them

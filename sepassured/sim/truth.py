@@ -19,19 +19,9 @@ from dataclasses import field
 import numpy as np
 
 from sepassured.model import frozen
-from sepassured.model.plan import IntruderState
+from sepassured.model.plan import IntruderState, Manoeuvre
 
-
-@frozen
-class Manoeuvre:
-    """From ``start_s`` for ``duration_s``: turn at ``turn_rate_dps`` (clockwise, seen from
-    above) and climb at ``vertical_speed_mps``; afterwards the intruder flies straight."""
-
-    intruder: str
-    start_s: float
-    duration_s: float
-    turn_rate_dps: float = 0.0
-    vertical_speed_mps: float = 0.0
+__all__ = ["Manoeuvre", "TrueTrack", "scripted_track"]
 
 
 @frozen

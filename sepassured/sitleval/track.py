@@ -9,21 +9,25 @@ the queued datagrams in one burst (their arrival times are late; their boot time
 the first on-time sample after the burst, are right), or the SITL itself stalls (its
 boot clock stops while the wall clock and the traffic go on: from then on its offset is
 larger, and the forward-looking window takes it up at once instead of smearing the step
-over the samples before it). The true tracks are the scenario's constant-velocity
-intruders from the injector's first report on, before the ADS-B error model touched
-them.
+over the samples before it). The true tracks are the scenario's intruders
+(constant velocity, or their scripted manoeuvres) from the injector's first report on,
+before the ADS-B error model touched them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import field
+
 import numpy as np
 from numpy.typing import NDArray
 
-from sepassured.inject import Placement, scenario_intruders
+from sepassured.inject import Placement, scenario_intruders, scenario_truths
 from sepassured.model import frozen
 from sepassured.model.events import GlobalPosition
 from sepassured.model.plan import IntruderState
 from sepassured.scenario import Scenario
+from sepassured.sim.truth import TrueTrack
 from sepassured.sitleval.recording import PlacementRecord, Recording
 
 FloatArray = NDArray[np.float64]
@@ -50,10 +54,16 @@ class Tracks:
     """The autopilot's own clock at each sample (``time_boot_ms``): the aircraft's time,
     which stops when the SITL stalls."""
 
+    scripted: Mapping[str, TrueTrack] = field(default_factory=dict, compare=False)
+    """The true tracks of the intruders the scenario scripts manoeuvres for."""
+
     def truth(self, t_s: FloatArray) -> dict[str, FloatArray]:
         """Each intruder's true position at the run times ``t_s``: (len, 3)."""
         out = {}
         for i in self.intruders:
+            if i.id in self.scripted:
+                out[i.id] = self.scripted[i.id].positions(t_s - self.t0_s)
+                continue
             p, v = np.array(i.position_m), np.array(i.velocity_mps)
             out[i.id] = p[None, :] + v[None, :] * (t_s - self.t0_s - i.time_s)[:, None]
         return out
@@ -67,6 +77,7 @@ class Tracks:
             t0_s=self.t0_s,
             intruders=self.intruders,
             boot_s=self.boot_s[keep],
+            scripted=self.scripted,
         )
 
     def own_at(self, t_s: float) -> FloatArray:
@@ -108,6 +119,7 @@ def tracks(recording: Recording, scenario: Scenario) -> Tracks:
         t0_s=recording.t_inject_s,
         intruders=intruders,
         boot_s=np.array(boots, dtype=float),
+        scripted=scenario_truths(scenario, intruders),
     )
 
 
