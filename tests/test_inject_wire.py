@@ -547,3 +547,95 @@ def test_a_seed_reproduces_the_noisy_stream(scenario_file: Path) -> None:
     a, b, c = asyncio.run(main())
     assert a and a == b
     assert a != c
+
+
+TURNING = textwrap.dedent(
+    f"""
+    name: inject-turn
+    units: {{length: m, speed: m/s, vertical_speed: ft/min, time: s}}
+    separation: {{horizontal: 1200, vertical: 150}}
+    ownship: {{start: [0, 0, 1500], end: [0, 20000, 1500], speed: 15}}
+    planner: {{nodes: 20}}
+    origin: {{lat_deg: {ORIGIN[0]}, lon_deg: {ORIGIN[1]}, alt_msl_m: {ORIGIN[2]},
+              course_deg: {ORIGIN[3]}}}
+    intruders:
+      - id: turner
+        position: [0, 5000, 1500]
+        velocity: [0, 30, 0]
+        manoeuvres:
+          - {{start: 1, duration: 4, turn_rate: -10, vertical_speed: 600}}
+    """
+)
+
+
+def _turner_truth(t: float) -> tuple[float, float, float]:
+    """The test's own closed form of the scripted turn: north at 30 m/s, from 1 s to 5 s
+    turning left at 10 deg/s climbing 600 ft/min, then straight and level."""
+    w, v, vz = math.radians(-10.0), 30.0, 600 * FT_M / 60.0
+    turn = min(max(t - 1.0, 0.0), 4.0)
+    a = w * turn
+    # heading psi(t) = w t (clockwise from north): x = v (1 - cos a) / w, y = v sin a / w
+    x, y = v * (1.0 - math.cos(a)) / w, v * math.sin(a) / w
+    after = max(t - 5.0, 0.0)
+    x += v * math.sin(w * 4.0) * after
+    y += v * math.cos(w * 4.0) * after
+    return x, 5000.0 + 30.0 * min(t, 1.0) + y, 1500.0 + vz * turn
+
+
+@pytest.mark.fast
+def test_a_scripted_turn_is_flown_as_the_scenario_says(tmp_path: Path) -> None:
+    path = tmp_path / "turn.yaml"
+    path.write_text(TURNING)
+    scenario = load_scenario(path)
+    (m,) = scenario.manoeuvres
+    assert (m.intruder, m.start_s, m.duration_s, m.turn_rate_dps) == ("turner", 1.0, 4.0, -10.0)
+    assert m.vertical_speed_mps == pytest.approx(600 * FT_M / 60.0)
+
+    async def main() -> tuple[Receiver, Injector]:
+        rx = await receiver()
+        inj = Injector(
+            scenario, f"udpout:127.0.0.1:{rx.port}", perfect=True, duration_s=8.0,
+            time_scale=40.0, record=True,
+        )  # fmt: skip
+        await inj.run()
+        await settle()
+        return rx, inj
+
+    rx, inj = asyncio.run(main())
+    assert len(rx.reports) == 9 == len(inj.history)
+    frame = truth_frame()
+    for (_when, got), sent in zip(rx.reports, inj.history, strict=True):
+        x, y, z = frame.to_path(got.lat_deg, got.lon_deg, got.altitude_m)
+        tx, ty, tz = _turner_truth(sent.t_s)
+        # within what the 0.1-s integration step of a 10 deg/s turn at 30 m/s leaves
+        assert math.hypot(x - tx, y - ty) < 1.5, (sent.t_s, x - tx, y - ty)
+        assert abs(z - tz) < 0.35  # one 0.1-s integration step of the 3 m/s climb
+    last = rx.reports[-1][1]
+    assert last.heading_deg == pytest.approx((ORIGIN[3] - 40.0) % 360, abs=0.5)
+    assert last.vertical_speed_mps == pytest.approx(0.0, abs=0.01)  # level after it
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize(
+    ("manoeuvres", "key", "problem"),
+    [
+        ("[{start: 1}]", "intruders[0].manoeuvres[0].duration", "missing"),
+        ("[{start: 1, duration: 4, bank: 3}]", "intruders[0].manoeuvres[0].bank", "unknown"),
+        (
+            "[{start: 1, duration: 4, intruder: x}]",
+            "intruders[0].manoeuvres[0].intruder",
+            "unknown",
+        ),
+        ("[{start: 1, duration: 4, turn_rate: 90}]", "turn_rate", "30"),
+        ("{start: 1}", "intruders[0].manoeuvres", "expected a list"),
+    ],
+)
+def test_a_bad_manoeuvre_names_its_key(manoeuvres: str, key: str, problem: str) -> None:
+    text = TURNING.replace(
+        "    manoeuvres:\n      - {start: 1, duration: 4, turn_rate: -10, vertical_speed: 600}\n",
+        f"    manoeuvres: {manoeuvres}\n",
+    )
+    assert text != TURNING
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(text, "turn.yaml")
+    assert key in str(err.value) and problem in str(err.value), str(err.value)

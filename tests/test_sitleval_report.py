@@ -136,6 +136,40 @@ def test_straight_flight_into_the_head_on_intruder_loses_separation_for_the_clos
     assert doc["path_length"] == pytest.approx(SPEED * 239.5, rel=1e-3)
 
 
+def test_a_scripted_turn_is_scored_as_the_intruder_flew_it() -> None:
+    """sitl_turning.yaml's intruder passes 3 km abeam straight on, but turns into the leg:
+    a 13.7 m/s aircraft flying straight along it is scored against the turn (the test's
+    own integration of it, 10 ms steps), not against the straight line."""
+    _, placement, _ = _setup()
+    scenario = load_scenario(SITL / "scenarios" / "sitl_turning.yaml")
+    speed, z = 13.7, 704.0
+    flown = dataclasses.replace(
+        _straight(placement, 0.0),
+        positions=_positions(placement, *_line(speed, z)),
+    )
+    doc = build_report(flown, scenario)
+    dt, t, p, v = 0.01, 0.0, np.array([-3000.0, 4090.0, 100.0]), np.array([0.0, -40.0, 0.0])
+    worst = math.inf
+    while t < 239.0:
+        if 40.0 <= t < 70.0:
+            a = math.radians(-3.0) * dt
+            v = np.array([math.cos(a) * v[0] + math.sin(a) * v[1],
+                          -math.sin(a) * v[0] + math.cos(a) * v[1], 0.0])  # fmt: skip
+        p = p + v * dt
+        t += dt
+        own = np.array([0.0, speed * t, 100.0])
+        h, vert = math.hypot(*(p - own)[:2]), abs(p[2] - own[2])
+        worst = min(worst, max(h / 610.0, vert / 76.0))
+    assert worst < 0.2  # the turn brings it across the leg
+    assert doc["los_seconds"] > 10.0
+    assert doc["min_separation_ratio"] == pytest.approx(worst, abs=0.01)
+
+
+def _line(speed: float, z: float, end_s: float = 240.0) -> tuple[np.ndarray, np.ndarray]:
+    t = T0 + np.arange(0.0, end_s, 0.5)
+    return t, np.column_stack([np.zeros_like(t), speed * (t - T0), np.full_like(t, z)])
+
+
 def test_flying_100_m_above_keeps_separation_with_ratio_100_over_76() -> None:
     _, placement, _ = _setup()
     doc = build_report(_straight(placement, 100.0), load_scenario(HEAD_ON))
