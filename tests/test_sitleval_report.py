@@ -248,6 +248,26 @@ def test_clear_ahead_until_the_head_on_intruder_is_past_and_gone() -> None:
     assert clear(T0 + 120.0, _straight(placement, 150.0))
 
 
+def test_an_intruder_whose_turn_is_still_to_come_is_not_done_with() -> None:
+    """sitl_turning.yaml: straight on, the intruder 3 km abeam is never near (done with
+    at once); its scripted turn brings it across the leg at 126 s, so the run goes on."""
+    _, placement, _ = _setup()
+    scenario = load_scenario(SITL / "scenarios" / "sitl_turning.yaml")
+    rec = dataclasses.replace(
+        _straight(placement, 0.0), positions=_positions(placement, *_line(13.7, 704.0))
+    )
+
+    def clear(t: float) -> bool:
+        ts, pos = rec.positions[round((t - T0) / 0.5)]
+        return clear_ahead(scenario, placement, T0, ts, pos, 240.0, 1.5, 3.0)
+
+    straight = dataclasses.replace(scenario, manoeuvres=())
+    ts, pos = rec.positions[20]
+    assert clear_ahead(straight, placement, T0, ts, pos, 240.0, 1.5, 3.0)
+    assert not clear(T0 + 10.0) and not clear(T0 + 100.0)
+    assert clear(T0 + 200.0)  # long past, heading east away from the leg
+
+
 # --------------------------------------------------------------------------- uploads
 
 

@@ -163,11 +163,15 @@ def clear_ahead(
         scenario, Placement(frame=frame, z_offset_m=placement.z_offset_m, how="recording")
     )
     sep = scenario.separation
+    scripted = scenario_truths(scenario, intruders)
     for i in intruders:
-        p = (
-            np.array(i.position_m)[None, :]
-            + np.array(i.velocity_mps)[None, :] * (t_s - t0_s - i.time_s + ahead)[:, None]
-        )
+        if i.id in scripted:  # its turns and climbs still to come count
+            p = scripted[i.id].positions(t_s - t0_s + ahead)
+        else:
+            p = (
+                np.array(i.position_m)[None, :]
+                + np.array(i.velocity_mps)[None, :] * (t_s - t0_s - i.time_s + ahead)[:, None]
+            )
         rel = p - own
         r = np.maximum(
             np.hypot(rel[:, 0], rel[:, 1]) / sep.horizontal_m, np.abs(rel[:, 2]) / sep.vertical_m
