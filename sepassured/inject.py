@@ -23,6 +23,8 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from sepassured.errors import InputError, LinkError, MissionError, ScenarioError
 from sepassured.geo import Geodetic, PathFrame
 from sepassured.leg import wait_for_leg
@@ -314,6 +316,18 @@ def true_states(
 ) -> list[IntruderState]:
     """Each intruder's true state at scenario time ``t_s``."""
     return [truths[i.id].state(t_s) if i.id in truths else i for i in intruders]
+
+
+def true_positions(
+    intruder: IntruderState, truths: Mapping[str, TrueTrack], t_s: np.ndarray
+) -> np.ndarray:
+    """``intruder``'s true positions (len, 3) at the scenario times ``t_s``: on its
+    scripted track (``scenario_truths``), else straight on."""
+    if intruder.id in truths:
+        return truths[intruder.id].positions(t_s)
+    p, v = np.array(intruder.position_m), np.array(intruder.velocity_mps)
+    out: np.ndarray = p[None, :] + v[None, :] * (t_s - intruder.time_s)[:, None]
+    return out
 
 
 # --------------------------------------------------------------------------- injector

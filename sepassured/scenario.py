@@ -330,9 +330,10 @@ def _intruders(
         ident = item.get("id") if isinstance(item, dict) else None
         if isinstance(ident, int | float) and not isinstance(ident, bool):
             item = {**item, "id": str(ident)}  # ids may be written as numbers
-        scripted = item.get("manoeuvres", []) if isinstance(item, dict) else []
+        scripted: object = []
         if isinstance(item, dict):
-            item = {name: value for name, value in item.items() if name != "manoeuvres"}
+            item = dict(item)
+            scripted = item.pop("manoeuvres", [])
         intruder: IntruderState = read(IntruderState, item, key, keys, required=list(keys))
         if intruder.id in seen:
             raise ScenarioError(source, f"{key}.id", f"duplicate id {intruder.id!r}")

@@ -157,15 +157,17 @@ class Vehicle:
             self._commanded = (commanded_mps, since)
             self._at_start = False
         measured = self.airspeed_mps(now_s)
-        unsettled = measured is None or now_s - self._commanded[1] < SPEED_SETTLE_S
-        # settled once the airspeed has been measured that long at all: a mean started
-        # again on a new wind source (PX4's first WIND_COV, a second in) is already
-        # closer than 1 (PX4's SIH plane holds 0.91 of its trim)
-        if unsettled or self._first_airspeed_s is None:
+        # settled once the command has stood and the airspeed has been measured that long
+        # at all: a mean started again on a new wind source (PX4's first WIND_COV, a
+        # second in) is already closer than 1 (PX4's SIH plane holds 0.91 of its trim)
+        first = self._first_airspeed_s
+        if (
+            measured is None
+            or now_s - self._commanded[1] < SPEED_SETTLE_S
+            or first is None
+            or now_s - first < START_SETTLE_S
+        ):
             return self._unsettled(commanded_mps)
-        if now_s - self._first_airspeed_s < START_SETTLE_S:
-            return self._unsettled(commanded_mps)
-        assert measured is not None
         ratio = measured / commanded_mps
         if ratio < THRUST_LIMITED_RATIO:
             self._ceiling_mps = measured

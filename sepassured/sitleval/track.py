@@ -22,7 +22,7 @@ from dataclasses import field
 import numpy as np
 from numpy.typing import NDArray
 
-from sepassured.inject import Placement, scenario_intruders, scenario_truths
+from sepassured.inject import Placement, scenario_intruders, scenario_truths, true_positions
 from sepassured.model import frozen
 from sepassured.model.events import GlobalPosition
 from sepassured.model.plan import IntruderState
@@ -59,14 +59,7 @@ class Tracks:
 
     def truth(self, t_s: FloatArray) -> dict[str, FloatArray]:
         """Each intruder's true position at the run times ``t_s``: (len, 3)."""
-        out = {}
-        for i in self.intruders:
-            if i.id in self.scripted:
-                out[i.id] = self.scripted[i.id].positions(t_s - self.t0_s)
-                continue
-            p, v = np.array(i.position_m), np.array(i.velocity_mps)
-            out[i.id] = p[None, :] + v[None, :] * (t_s - self.t0_s - i.time_s)[:, None]
-        return out
+        return {i.id: true_positions(i, self.scripted, t_s - self.t0_s) for i in self.intruders}
 
     def window(self, start_s: float, end_s: float) -> Tracks:
         keep = (self.t_s >= start_s) & (self.t_s <= end_s)
@@ -165,14 +158,8 @@ def clear_ahead(
     sep = scenario.separation
     scripted = scenario_truths(scenario, intruders)
     for i in intruders:
-        if i.id in scripted:  # its turns and climbs still to come count
-            p = scripted[i.id].positions(t_s - t0_s + ahead)
-        else:
-            p = (
-                np.array(i.position_m)[None, :]
-                + np.array(i.velocity_mps)[None, :] * (t_s - t0_s - i.time_s + ahead)[:, None]
-            )
-        rel = p - own
+        # on its scripted track: its turns and climbs still to come count
+        rel = true_positions(i, scripted, t_s - t0_s + ahead) - own
         r = np.maximum(
             np.hypot(rel[:, 0], rel[:, 1]) / sep.horizontal_m, np.abs(rel[:, 2]) / sep.vertical_m
         )
